@@ -1,0 +1,20 @@
+# @package _global_
+# The setting of CleanRL, SB3 and TorchRL's DDPG example: 256-256 networks, no batch norm, batch 256,
+# tau 0.005, learning rate 3e-4 for both networks, no weight decay, Gaussian exploration noise 0.1.
+defaults:
+  - override /exploration: gaussian
+network:
+  hidden_sizes: [256, 256]
+  batch_norm: false
+buffer:
+  batch_size: 256
+target_update:
+  tau: 0.005
+optim:
+  actor:
+    lr: 3.0e-4
+  critic:
+    lr: 3.0e-4
+    weight_decay: 0.0
+exploration:
+  std: 0.1

@@ -1,0 +1,3 @@
+_target_: torchrl.record.loggers.csv.CSVLogger
+exp_name: logs
+log_dir: ${run_dir}

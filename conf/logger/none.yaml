@@ -1,0 +1,1 @@
+# No logger backend: metrics.jsonl is still written.

@@ -1,0 +1,2 @@
+_target_: torchrl.record.loggers.tensorboard.TensorboardLogger
+exp_name: ${run_dir}/tensorboard

@@ -1,0 +1,7 @@
+# TorchRL DDPGLoss with target actor and critic; TD(0) targets.
+_target_: ddpg_trl.loss.make_ddpg_loss
+_partial_: true
+gamma: 0.99
+delay_actor: true
+delay_value: true
+loss_function: l2

@@ -1,0 +1,16 @@
+# The paper's low-dimensional networks. Shapes and action bounds come from the env specs.
+hidden_sizes: [400, 300]
+batch_norm: true          # BN on the state input and hidden layers (actor), before the action (critic)
+final_init: 3.0e-3        # output layers drawn uniformly in [-final_init, final_init]
+actor:
+  _target_: ddpg_trl.networks.make_actor
+  _partial_: true
+  hidden_sizes: ${..hidden_sizes}
+  batch_norm: ${..batch_norm}
+  final_init: ${..final_init}
+critic:
+  _target_: ddpg_trl.networks.make_critic
+  _partial_: true
+  hidden_sizes: ${..hidden_sizes}
+  batch_norm: ${..batch_norm}
+  final_init: ${..final_init}

@@ -1,0 +1,11 @@
+# Adam for both networks; L2 weight decay on the critic only (paper).
+actor:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-4
+  weight_decay: 0.0
+critic:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-3
+  weight_decay: 1.0e-2

@@ -1,0 +1,6 @@
+# @package _global_
+task_name: ball_in_cup_catch
+env:
+  domain: ball_in_cup
+  task: catch
+total_frames: 500_000

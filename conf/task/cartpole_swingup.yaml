@@ -1,0 +1,6 @@
+# @package _global_
+task_name: cartpole_swingup
+env:
+  domain: cartpole
+  task: swingup
+total_frames: 500_000

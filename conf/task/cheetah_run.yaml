@@ -1,0 +1,6 @@
+# @package _global_
+task_name: cheetah_run
+env:
+  domain: cheetah
+  task: run
+total_frames: 1_000_000

@@ -1,0 +1,6 @@
+# @package _global_
+task_name: finger_spin
+env:
+  domain: finger
+  task: spin
+total_frames: 1_000_000

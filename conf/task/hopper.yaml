@@ -1,0 +1,7 @@
+# @package _global_
+defaults:
+  - override /env: gym
+task_name: hopper
+env:
+  env_name: Hopper-v5
+total_frames: 1_000_000

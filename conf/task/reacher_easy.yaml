@@ -1,0 +1,6 @@
+# @package _global_
+task_name: reacher_easy
+env:
+  domain: reacher
+  task: easy
+total_frames: 500_000

@@ -1,0 +1,6 @@
+# @package _global_
+task_name: walker_run
+env:
+  domain: walker
+  task: run
+total_frames: 1_000_000

@@ -1,0 +1,6 @@
+# @package _global_
+task_name: walker_walk
+env:
+  domain: walker
+  task: walk
+total_frames: 1_000_000

@@ -1,0 +1,10 @@
+_target_: ddpg_trl.trainer.DDPGTrainer
+_partial_: true
+total_frames: ${total_frames}
+init_random_frames: ${init_random_frames}
+eval_every: ${eval_every}
+eval_episodes: ${eval_episodes}
+checkpoint_every: ${checkpoint_every}
+utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
+log_every: 1000           # frames between logged loss averages and frames/s
+progress: ${progress}

@@ -1,0 +1,90 @@
+"""Turn a composed config into a ready :class:`~ddpg_trl.trainer.DDPGTrainer`.
+
+This is the one place where values that come from the environment (observation and action specs) are
+handed to the components. Each component node is a Hydra ``_partial_`` factory; the builder calls it with
+the runtime objects it needs, so a user's replacement receives exactly the same arguments:
+
+=================  ==========================================================================
+node               called with
+=================  ==========================================================================
+``env``            ``seed=``
+``network.actor``  ``observation_spec=``, ``action_spec=``
+``network.critic`` ``observation_spec=``, ``action_spec=``
+``exploration``    ``spec=`` (the action spec)
+``loss``           ``actor_network=``, ``value_network=``
+``target_update``  ``loss_module=``
+``optim.actor``    ``params=`` (the actor's parameters); ``optim.critic`` likewise
+``collector``      ``create_env_fn=``, ``policy=`` (actor followed by the exploration module)
+``logger``         nothing (a complete node, or empty for no logger)
+``trainer``        every component above, ``metrics=``, ``run_dir=``, ``config=``
+=================  ==========================================================================
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+
+from ddpg_trl.metrics import MetricsWriter
+from ddpg_trl.trainer import DDPGTrainer
+
+EVAL_SEED_OFFSET = 10_000  # evaluation episodes never replay the training env's random stream
+
+
+def seed_everything(seed: int) -> None:
+    """Seed torch and numpy (environments are seeded when built)."""
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+
+
+def build_networks(cfg: DictConfig, env):
+    """Build the actor and critic for ``env`` from ``cfg.network``, in eval mode (ready to act)."""
+    specs = dict(observation_spec=env.observation_spec["observation"], action_spec=env.action_spec)
+    return instantiate(cfg.network.actor)(**specs).eval(), instantiate(cfg.network.critic)(**specs).eval()
+
+
+def build_trainer(cfg: DictConfig) -> DDPGTrainer:
+    """Instantiate every component of ``cfg`` and wire them into a trainer.
+
+    Args:
+        cfg: a composed training config (see ``conf/config.yaml``) with ``run_dir`` set.
+
+    Example:
+        >>> from hydra import compose, initialize_config_dir
+        >>> with initialize_config_dir(str(config_dir()), version_base=None):           # doctest: +SKIP
+        ...     cfg = compose("config", ["+task=cartpole_swingup", "run_dir=/tmp/run"])
+        >>> build_trainer(cfg).train()                                                   # doctest: +SKIP
+    """
+    torch.set_num_threads(cfg.threads)
+    seed_everything(cfg.seed)
+    run_dir = Path(cfg.run_dir)
+
+    make_env = instantiate(cfg.env)
+    train_env = make_env(seed=cfg.seed)
+    eval_env = make_env(seed=cfg.seed + EVAL_SEED_OFFSET)
+
+    actor, critic = build_networks(cfg, train_env)
+    exploration = instantiate(cfg.exploration)(spec=train_env.action_spec)
+    policy = TensorDictSequential(actor, exploration)
+
+    loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
+    target_update = instantiate(cfg.target_update)(loss_module=loss)
+    actor_optimizer = instantiate(cfg.optim.actor)(params=actor.parameters())
+    critic_optimizer = instantiate(cfg.optim.critic)(params=critic.parameters())
+
+    buffer = instantiate(cfg.buffer)
+    collector = instantiate(cfg.collector)(create_env_fn=train_env, policy=policy)
+
+    logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None
+    metrics = MetricsWriter(run_dir, logger)
+    return instantiate(cfg.trainer)(
+        collector=collector, buffer=buffer, actor=actor, critic=critic, exploration=exploration,
+        loss=loss, target_update=target_update, actor_optimizer=actor_optimizer,
+        critic_optimizer=critic_optimizer, eval_env=eval_env, metrics=metrics, run_dir=run_dir,
+        config=OmegaConf.to_container(cfg, resolve=True),
+    )

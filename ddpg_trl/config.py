@@ -1,0 +1,150 @@
+"""The structured top-level configuration, the config directory, and start-up checks.
+
+The schema below is registered in Hydra's ConfigStore as ``base_train`` and sits first in
+``conf/config.yaml``'s defaults, so a misspelt or mistyped top-level override fails at start-up with the
+key named. Component groups (``env``, ``network``, ...) are YAML nodes with a ``_target_``; Hydra's struct
+mode rejects unknown keys inside them as well.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+
+def config_dir() -> Path:
+    """Return the directory holding the Hydra configs.
+
+    A built wheel ships them inside the package (``ddpg_trl/conf``); a source checkout keeps them at the
+    repository's top level (``conf/``).
+    """
+    packaged = Path(__file__).resolve().parent / "conf"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "conf"
+
+
+def available_tasks() -> list[str]:
+    """Names accepted by ``+task=NAME``: the files of the ``task`` config group."""
+    return sorted(p.stem for p in (config_dir() / "task").glob("*.yaml"))
+
+
+@dataclass
+class TrainConfig:
+    """Top-level keys of a training run: the documented, stable command-line surface."""
+
+    task_name: Optional[str] = None  # set by the task file; None means no task was chosen
+    seed: int = 0
+    total_frames: int = 1_000_000  # environment steps collected in the whole run
+    init_random_frames: int = 5_000  # uniform random actions before the policy acts and learning starts
+    eval_every: int = 10_000  # frames between evaluations
+    eval_episodes: int = 5  # deterministic episodes per evaluation
+    checkpoint_every: int = 50_000  # frames between checkpoints (one is always written at the end)
+    device: str = "cpu"
+    threads: int = 1  # torch intra-op threads; on small CPUs, 1 avoids collector/learner contention
+    progress: bool = True  # show a progress bar
+    run_dir: Optional[str] = None  # the run's output directory (Hydra's, unless set)
+    env: Any = field(default_factory=dict)
+    network: Any = field(default_factory=dict)
+    exploration: Any = field(default_factory=dict)
+    buffer: Any = field(default_factory=dict)
+    loss: Any = field(default_factory=dict)
+    target_update: Any = field(default_factory=dict)
+    optim: Any = field(default_factory=dict)
+    collector: Any = field(default_factory=dict)
+    trainer: Any = field(default_factory=dict)
+    logger: Any = None
+
+
+ConfigStore.instance().store(name="base_train", node=TrainConfig)
+
+
+def _wandb_offline() -> bool:
+    # wandb goes online only when the user has configured it: an API key or an explicit online mode.
+    if os.environ.get("WANDB_MODE", "").lower() in ("online", "run"):
+        return False
+    return not os.environ.get("WANDB_API_KEY")
+
+
+if not OmegaConf.has_resolver("ddpg_trl.wandb_offline"):
+    OmegaConf.register_new_resolver("ddpg_trl.wandb_offline", _wandb_offline)
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot work; the message names the key."""
+
+
+def validate(cfg) -> None:
+    """Reject impossible values before anything is built.
+
+    Args:
+        cfg: the composed training config.
+
+    Raises:
+        ConfigError: naming the first offending key.
+    """
+    if cfg.task_name is None:
+        raise ConfigError(task_hint("no task was given"))
+    checks = [
+        (cfg.total_frames > 0, "total_frames must be positive"),
+        (cfg.init_random_frames >= 0, "init_random_frames must be >= 0"),
+        (cfg.eval_every > 0, "eval_every must be positive"),
+        (cfg.eval_episodes > 0, "eval_episodes must be positive"),
+        (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
+        (cfg.threads > 0, "threads must be positive"),
+    ]
+    tau = OmegaConf.select(cfg, "target_update.tau")
+    if tau is not None:
+        checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))
+    gamma = OmegaConf.select(cfg, "loss.gamma")
+    if gamma is not None:
+        checks.append((0 <= gamma <= 1, f"loss.gamma must lie in [0, 1], got {gamma}"))
+    for name in ("actor", "critic"):
+        lr = OmegaConf.select(cfg, f"optim.{name}.lr")
+        if lr is not None:
+            checks.append((lr > 0, f"optim.{name}.lr must be positive, got {lr}"))
+    batch_size = OmegaConf.select(cfg, "buffer.batch_size")
+    max_size = OmegaConf.select(cfg, "buffer.storage.max_size")
+    if batch_size is not None:
+        checks.append((batch_size > 0, f"buffer.batch_size must be positive, got {batch_size}"))
+        if max_size is not None:
+            checks.append(
+                (batch_size <= max_size,
+                 f"buffer.batch_size ({batch_size}) exceeds buffer.storage.max_size ({max_size})")
+            )
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
+
+
+def task_hint(problem: str) -> str:
+    """One message naming the problem and every available task."""
+    return (
+        f"{problem}. Choose one with +task=NAME; available tasks: {', '.join(available_tasks())}"
+    )
+
+
+def check_task_argument(argv: list[str]) -> None:
+    """Fail fast, before Hydra creates a run directory, when ``+task`` is missing or unknown.
+
+    Args:
+        argv: the command-line arguments (without the program name).
+    """
+    if any(a in ("-h", "--help", "--hydra-help", "--info") or a.startswith("--cfg") for a in argv):
+        return
+    values = [a.split("=", 1)[1] for a in argv if a.lstrip("+~").startswith("task=")]
+    if not values:
+        sys.exit(f"error: {task_hint('no task was given')}")
+    known = set(available_tasks())
+    for value in values:
+        if "(" in value or "*" in value:  # a sweep expression: leave it to Hydra
+            continue
+        unknown = [v for v in value.split(",") if v.strip() not in known]
+        if unknown:
+            sys.exit(f"error: {task_hint(f'unknown task {unknown[0]!r}')}")

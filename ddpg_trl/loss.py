@@ -1,0 +1,84 @@
+"""DDPG's loss: TorchRL's ``DDPGLoss`` with target networks that never touch batch-norm statistics.
+
+``DDPGLoss`` evaluates the target networks through the shared module structure with the target
+parameters and buffers swapped in. If the networks are in train mode at that moment, batch norm both uses
+the batch's statistics and writes them into the target's running buffers. Here the target pass runs in
+eval mode: targets use their own (softly updated) running statistics and leave them untouched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+from torch import nn
+from torchrl.objectives import DDPGLoss
+from torchrl.objectives.value import TD0Estimator
+
+
+@contextlib.contextmanager
+def module_mode(training: bool, *modules: nn.Module) -> Iterator[None]:
+    """Put ``modules`` (and all their children) in train or eval mode, then restore each one's mode.
+
+    Args:
+        training: ``True`` for train mode (batch statistics), ``False`` for eval mode (running statistics).
+        *modules: the modules to switch.
+
+    Example:
+        >>> net = nn.BatchNorm1d(3).eval()
+        >>> with module_mode(True, net):
+        ...     assert net.training
+        >>> net.training
+        False
+    """
+    saved = [(m, m.training) for root in modules for m in root.modules()]
+    for root in modules:
+        root.train(training)
+    try:
+        yield
+    finally:
+        for module, was_training in saved:
+            module.training = was_training
+
+
+class EvalModeTD0Estimator(TD0Estimator):
+    """TD(0) target ``r + gamma * (1 - terminated) * Q'(s', mu'(s'))`` computed with the networks in eval mode."""
+
+    def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
+        with module_mode(False, self.value_network):
+            return super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
+                                          **kwargs)
+
+
+def make_ddpg_loss(
+    *,
+    actor_network: nn.Module,
+    value_network: nn.Module,
+    gamma: float = 0.99,
+    delay_actor: bool = True,
+    delay_value: bool = True,
+    loss_function: str = "l2",
+) -> DDPGLoss:
+    """Build ``DDPGLoss`` with its TD(0) value estimator.
+
+    Args:
+        actor_network: the policy (reads ``"observation"``, writes ``"action"``).
+        value_network: the critic (reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``).
+        gamma: discount factor. Default 0.99 (paper).
+        delay_actor: keep a target copy of the actor. Default ``True`` (paper).
+        delay_value: keep a target copy of the critic. Default ``True`` (paper).
+        loss_function: critic regression loss, ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
+
+    Example:
+        >>> loss = make_ddpg_loss(actor_network=actor, value_network=critic)  # doctest: +SKIP
+        >>> losses = loss(batch)  # "loss_actor", "loss_value", ...         # doctest: +SKIP
+    """
+    loss = DDPGLoss(actor_network, value_network, loss_function=loss_function, delay_actor=delay_actor,
+                    delay_value=delay_value)
+    # TorchRL's TD(0) estimator and keys, with the target pass in eval mode.
+    estimator = EvalModeTD0Estimator(gamma=gamma, value_network=loss.actor_critic)
+    keys = loss.tensor_keys
+    estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
+                       terminated=keys.terminated)
+    loss.value_estimator = estimator
+    return loss

@@ -1,0 +1,51 @@
+"""Run metrics: one JSON object per log event in ``metrics.jsonl``, mirrored to a TorchRL logger."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from torchrl.record.loggers import Logger
+
+
+class MetricsWriter:
+    """Write namespaced scalar metrics (``train/...``, ``eval/...``, ``loss/...``, ``time/...``).
+
+    Every call appends one line ``{"frames": N, "<name>": value, ...}`` to ``metrics.jsonl`` in the run
+    directory, whatever the backend, and forwards each scalar to the TorchRL logger if there is one.
+
+    Args:
+        run_dir: the run directory; ``metrics.jsonl`` is created there.
+        logger: a TorchRL logger (CSV, wandb, TensorBoard), or ``None``.
+
+    Example:
+        >>> writer = MetricsWriter(tmp_path, logger=None)                 # doctest: +SKIP
+        >>> writer.log({"eval/return_mean": 812.0}, frames=100_000)       # doctest: +SKIP
+    """
+
+    def __init__(self, run_dir: str | Path, logger: Logger | None = None) -> None:
+        self.path = Path(run_dir) / "metrics.jsonl"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.logger = logger
+        self._file = self.path.open("a", buffering=1)
+
+    def log(self, metrics: dict[str, Any], frames: int) -> None:
+        values = {k: float(v) for k, v in metrics.items()}
+        self._file.write(json.dumps({"frames": int(frames), **values}) + "\n")
+        if self.logger is not None:
+            for name, value in values.items():
+                if math.isfinite(value):
+                    self.logger.log_scalar(name, value, step=int(frames))
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_metrics(path: str | Path) -> list[dict[str, float]]:
+    """Load ``metrics.jsonl`` (a path to the file or to its run directory) as a list of dicts."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

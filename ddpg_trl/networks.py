@@ -1,0 +1,139 @@
+"""The paper's actor and critic, as TorchRL modules built from the environment's specs.
+
+Actor: (BN) -> Linear 400 -> (BN) -> ReLU -> Linear 300 -> (BN) -> ReLU -> Linear -> tanh scaled to the
+action bounds. Critic: (BN) -> Linear 400 -> (BN) -> ReLU -> concat(action) -> Linear 300 -> ReLU ->
+Linear 1: the action enters at the second hidden layer, after the last normalization.
+
+Hidden layers keep PyTorch's default initialisation, which is the paper's uniform(+-1/sqrt(fan_in)); the
+output layers are drawn uniformly in ``[-final_init, final_init]`` (3e-3 in the paper).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.modules import MLP, TanhModule, ValueOperator
+
+
+class BatchNorm(nn.BatchNorm1d):
+    """``BatchNorm1d`` over the last dimension, for inputs with any number of leading batch dims.
+
+    A single environment feeds the policy unbatched observations (shape ``[features]``), which
+    ``nn.BatchNorm1d`` refuses. Acting runs in eval mode, where each sample is normalised with the
+    running statistics, so folding the leading dims into one batch dim changes nothing.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        return super().forward(x.reshape(-1, x.shape[-1])).reshape(*lead, x.shape[-1])
+
+
+def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch_norm: bool,
+         final_init: float) -> nn.Sequential:
+    """Input BN (optional), then TorchRL's MLP with BN after each hidden Linear, ReLU activations."""
+    norm = dict(norm_class=BatchNorm, norm_kwargs=[{"num_features": h} for h in hidden_sizes]) if batch_norm else {}
+    body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
+               activation_class=nn.ReLU, **norm)
+    _init_final(body[-1], final_init)
+    return nn.Sequential(BatchNorm(in_features), body) if batch_norm else nn.Sequential(body)
+
+
+def _init_final(layer: nn.Linear, bound: float) -> None:
+    nn.init.uniform_(layer.weight, -bound, bound)
+    nn.init.uniform_(layer.bias, -bound, bound)
+
+
+def make_actor(
+    *,
+    observation_spec: TensorSpec,
+    action_spec: TensorSpec,
+    hidden_sizes: Sequence[int] = (400, 300),
+    batch_norm: bool = True,
+    final_init: float = 3e-3,
+) -> TensorDictSequential:
+    """Deterministic policy mu(s): reads ``"observation"``, writes ``"action"`` within the action bounds.
+
+    Args:
+        observation_spec: spec of the ``"observation"`` entry (its last dim is the input size).
+        action_spec: bounded action spec; its bounds scale the tanh output.
+        hidden_sizes: widths of the hidden layers. Default ``(400, 300)`` (paper).
+        batch_norm: normalise the input and every hidden layer. Default ``True`` (paper).
+        final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
+
+    Example:
+        >>> from ddpg_trl.envs import make_dmcontrol_env
+        >>> env = make_dmcontrol_env("cartpole", "swingup")
+        >>> actor = make_actor(observation_spec=env.observation_spec["observation"],
+        ...                    action_spec=env.action_spec).eval()
+        >>> actor(env.reset())["action"].shape
+        torch.Size([1])
+    """
+    net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init)
+    return TensorDictSequential(
+        TensorDictModule(net, in_keys=["observation"], out_keys=["action_preactivation"]),
+        TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
+    )
+
+
+class CriticNet(nn.Module):
+    """Q(s, a) with the action joining at the second hidden layer (the paper's critic).
+
+    Args:
+        obs_dim: size of the observation vector.
+        action_dim: size of the action vector.
+        hidden_sizes: widths of the hidden layers; the action is concatenated to the first one's output.
+        batch_norm: normalise the state input and the first hidden layer (all layers before the action).
+        final_init: half-width of the uniform init of the output layer.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
+                 batch_norm: bool = True, final_init: float = 3e-3) -> None:
+        super().__init__()
+        first, *rest = hidden_sizes
+        layers: list[nn.Module] = [BatchNorm(obs_dim)] if batch_norm else []
+        layers.append(nn.Linear(obs_dim, first))
+        if batch_norm:
+            layers.append(BatchNorm(first))
+        layers.append(nn.ReLU())
+        self.state_layers = nn.Sequential(*layers)
+        self.joint_layers = MLP(in_features=first + action_dim, out_features=1, num_cells=list(rest),
+                                activation_class=nn.ReLU)
+        _init_final(self.joint_layers[-1], final_init)
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.joint_layers(torch.cat([self.state_layers(observation), action], dim=-1))
+
+
+def make_critic(
+    *,
+    observation_spec: TensorSpec,
+    action_spec: TensorSpec,
+    hidden_sizes: Sequence[int] = (400, 300),
+    batch_norm: bool = True,
+    final_init: float = 3e-3,
+) -> ValueOperator:
+    """Action-value critic: reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``.
+
+    Args:
+        observation_spec: spec of the ``"observation"`` entry.
+        action_spec: action spec (its last dim is the action size).
+        hidden_sizes: widths of the hidden layers (at least two). Default ``(400, 300)`` (paper).
+        batch_norm: normalise the layers before the action input. Default ``True`` (paper).
+        final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
+
+    Example:
+        >>> from ddpg_trl.envs import make_dmcontrol_env
+        >>> env = make_dmcontrol_env("cartpole", "swingup")
+        >>> critic = make_critic(observation_spec=env.observation_spec["observation"],
+        ...                      action_spec=env.action_spec).eval()
+        >>> critic(env.rand_step(env.reset()))["state_action_value"].shape
+        torch.Size([1])
+    """
+    if len(hidden_sizes) < 2:
+        raise ValueError("the critic needs at least two hidden layers: the action joins at the second")
+    net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init)
+    return ValueOperator(net, in_keys=["observation", "action"])
