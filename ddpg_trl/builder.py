@@ -61,6 +61,9 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
         >>> build_trainer(cfg).train()                                                   # doctest: +SKIP
     """
     torch.set_num_threads(cfg.threads)
+    # Adam's second moments and the slowly moving targets drift into subnormal floats, which make CPU
+    # updates several times slower as a run goes on; flushing them to zero costs no accuracy that matters.
+    torch.set_flush_denormal(True)
     seed_everything(cfg.seed)
     run_dir = Path(cfg.run_dir)
 

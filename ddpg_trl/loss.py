@@ -80,5 +80,7 @@ def make_ddpg_loss(
     keys = loss.tensor_keys
     estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
                        terminated=keys.terminated)
-    loss.value_estimator = estimator
+    # ``loss.value_estimator = ...`` would be caught by nn.Module (the estimator is a module) and never
+    # reach the property; TorchRL's own estimator factories assign the private slot the same way.
+    loss._value_estimator = estimator
     return loss

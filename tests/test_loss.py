@@ -1,0 +1,98 @@
+"""DDPG's update: TD targets, where gradients flow, batch-norm statistics, and the soft target update."""
+
+import pytest
+import torch
+
+from ddpg_trl.loss import module_mode
+from tests.conftest import build, fill
+
+
+def _buffers(params):
+    return {k: v.clone() for k, v in params.items(True, True) if "running" in str(k)}
+
+
+def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path):
+    trainer = build(tmp_path)
+    batch = fill(trainer)
+    batch["next", "terminated"][:8] = True  # no bootstrapping there
+    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    with module_mode(True, actor, critic):
+        target = loss(batch.clone())["target_value"]
+
+    nxt = batch["next"].clone()
+    with torch.no_grad(), loss.target_actor_network_params.to_module(actor), \
+            loss.target_value_network_params.to_module(critic), module_mode(False, actor, critic):
+        q_next = critic(actor(nxt))["state_action_value"]
+    not_done = (~batch["next", "terminated"]).float()
+    expected = batch["next", "reward"] + 0.99 * not_done * q_next
+    assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
+
+
+def test_target_pass_never_updates_target_running_statistics(tmp_path):
+    trainer = build(tmp_path)  # paper preset: batch norm on
+    batch = fill(trainer)
+    loss = trainer.loss
+    target_before = {**_buffers(loss.target_actor_network_params), **_buffers(loss.target_value_network_params)}
+    online_before = _buffers(loss.actor_network_params)
+    assert target_before  # there is something to check
+    with module_mode(True, trainer.actor, trainer.critic):
+        loss(batch)
+    target_after = {**_buffers(loss.target_actor_network_params), **_buffers(loss.target_value_network_params)}
+    for key, value in target_before.items():
+        assert torch.equal(value, target_after[key]), key
+    # ...while learning does update the online networks' statistics from the batch.
+    online_after = _buffers(loss.actor_network_params)
+    assert any(not torch.equal(v, online_after[k]) for k, v in online_before.items())
+
+
+def test_acting_and_evaluation_leave_running_statistics_alone(tmp_path):
+    trainer = build(tmp_path)
+    before = _buffers(trainer.loss.actor_network_params)
+    trainer.evaluate()
+    next(iter(trainer.collector))
+    after = _buffers(trainer.loss.actor_network_params)
+    assert all(torch.equal(v, after[k]) for k, v in before.items())
+    assert not trainer.actor.training and not trainer.critic.training
+
+
+def test_actor_loss_does_not_reach_the_critic_and_critic_loss_does_not_reach_the_actor(tmp_path):
+    trainer = build(tmp_path)
+    batch = fill(trainer)
+    with module_mode(True, trainer.actor, trainer.critic):
+        out = trainer.loss(batch)
+    actor_params = list(trainer.actor.parameters())
+    critic_params = list(trainer.critic.parameters())
+    from_actor_loss = torch.autograd.grad(out["loss_actor"], critic_params + actor_params, allow_unused=True,
+                                          retain_graph=True)
+    assert all(g is None or not g.any() for g in from_actor_loss[: len(critic_params)])
+    assert any(g is not None and g.any() for g in from_actor_loss[len(critic_params):])
+    from_critic_loss = torch.autograd.grad(out["loss_value"], actor_params + critic_params, allow_unused=True)
+    assert all(g is None or not g.any() for g in from_critic_loss[: len(actor_params)])
+    assert any(g is not None and g.any() for g in from_critic_loss[len(actor_params):])
+
+
+@pytest.mark.parametrize("experiment, tau", [("paper", 0.001), ("modern", 0.005)])
+def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau):
+    trainer = build(tmp_path, f"experiment={experiment}")
+    batch = fill(trainer)
+    loss = trainer.loss
+    online_before = loss.value_network_params.detach().clone()
+    target_before = loss.target_value_network_params.clone()
+    trainer.update(batch)
+    online_after = loss.value_network_params.detach()
+    target_after = loss.target_value_network_params
+    # weights and batch-norm statistics alike (integer counters are copied)
+    expected = target_before.apply(lambda t, o: (1 - tau) * t + tau * o if t.is_floating_point() else o,
+                                   online_after)
+    for key, value in expected.items(True, True):
+        assert torch.allclose(target_after.get(key), value, atol=1e-7), key
+    # the gradient step did move the online critic, so the check above is not vacuous
+    assert any(not torch.equal(online_before.get(k), online_after.get(k))
+               for k in online_after.keys(True, True))
+
+
+def test_update_reports_finite_losses(tmp_path):
+    trainer = build(tmp_path)
+    metrics = trainer.update(fill(trainer))
+    assert set(metrics) == {"loss/critic", "loss/actor", "train/q_mean"}
+    assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())

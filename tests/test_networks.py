@@ -1,0 +1,95 @@
+"""Actor and critic: bounds, batch-norm modes, and where the action enters the critic."""
+
+import pytest
+import torch
+from torch import nn
+
+from ddpg_trl.envs import make_dmcontrol_env, make_gym_env
+from ddpg_trl.networks import BatchNorm, make_actor, make_critic
+
+
+def _specs(env):
+    return dict(observation_spec=env.observation_spec["observation"], action_spec=env.action_spec)
+
+
+@pytest.mark.parametrize("batch_norm", [True, False])
+def test_actor_respects_action_bounds(batch_norm):
+    env = make_gym_env("Pendulum-v1")  # bounds [-2, 2]: the tanh must be scaled, not just squashed
+    actor = make_actor(**_specs(env), batch_norm=batch_norm, final_init=3.0).eval()
+    td = env.reset().expand(256).clone()
+    td["observation"] = torch.randn(256, 3) * 100
+    action = actor(td)["action"]
+    low, high = env.action_spec.space.low, env.action_spec.space.high
+    assert (action >= low).all() and (action <= high).all()
+    assert action.abs().max() > 1.5  # uses the range beyond tanh's [-1, 1]
+
+
+def test_actor_acts_on_a_single_unbatched_observation(cartpole_env):
+    actor = make_actor(**_specs(cartpole_env)).eval()
+    assert actor(cartpole_env.reset())["action"].shape == (1,)
+
+
+def test_paper_initialisation_of_output_layers(cartpole_env):
+    actor = make_actor(**_specs(cartpole_env), final_init=3e-3)
+    critic = make_critic(**_specs(cartpole_env), final_init=3e-3)
+    last_linear = [m for m in actor.modules() if isinstance(m, nn.Linear)][-1]
+    assert last_linear.weight.abs().max() <= 3e-3
+    first_linear = [m for m in actor.modules() if isinstance(m, nn.Linear)][0]
+    assert first_linear.weight.abs().max() <= 1 / first_linear.in_features ** 0.5
+    assert [m for m in critic.modules() if isinstance(m, nn.Linear)][-1].bias.abs().max() <= 3e-3
+
+
+def test_batch_norm_eval_uses_running_statistics_and_leaves_them_alone():
+    bn = BatchNorm(3)
+    bn.running_mean.fill_(5.0)
+    bn.eval()
+    x = torch.full((3,), 5.0)
+    assert torch.allclose(bn(x), torch.zeros(3), atol=1e-3)  # normalised with running mean 5
+    assert torch.equal(bn.running_mean, torch.full((3,), 5.0))
+    bn.train()
+    bn(torch.randn(64, 3))
+    assert not torch.equal(bn.running_mean, torch.full((3,), 5.0))  # train mode updates the statistics
+
+
+def test_batch_norm_train_mode_uses_batch_statistics(cartpole_env):
+    actor = make_actor(**_specs(cartpole_env))
+    td = cartpole_env.reset().expand(32).clone()
+    td["observation"] = torch.randn(32, 5) * 10 + 50  # far from the initial running stats (0, 1)
+    eval_out = actor.eval()(td.clone())["action_preactivation"]
+    train_out = actor.train()(td.clone())["action_preactivation"]
+    assert not torch.allclose(eval_out, train_out)
+
+
+def test_batch_norm_is_switchable(cartpole_env):
+    with_bn = make_actor(**_specs(cartpole_env), batch_norm=True)
+    without = make_actor(**_specs(cartpole_env), batch_norm=False)
+    count = lambda m: sum(isinstance(x, nn.BatchNorm1d) for x in m.modules())  # noqa: E731
+    assert count(with_bn) == 3  # input and both hidden layers
+    assert count(without) == 0
+    assert count(make_critic(**_specs(cartpole_env), batch_norm=True)) == 2  # input and first hidden layer
+
+
+def test_action_enters_the_critic_at_the_second_hidden_layer():
+    env = make_dmcontrol_env("cheetah", "run")
+    critic = make_critic(**_specs(env), hidden_sizes=(400, 300))
+    net = critic.module
+    first = [m for m in net.state_layers.modules() if isinstance(m, nn.Linear)]
+    assert len(first) == 1 and first[0].in_features == 17  # state only
+    second = [m for m in net.joint_layers.modules() if isinstance(m, nn.Linear)][0]
+    assert second.in_features == 400 + 6 and second.out_features == 300
+
+    obs = torch.randn(8, 17, requires_grad=True)
+    action = torch.randn(8, 6, requires_grad=True)
+    net.eval()(obs, action).sum().backward()
+    assert action.grad.abs().sum() > 0
+    # The second hidden layer's input is [first hidden layer's output, action].
+    seen = {}
+    second.register_forward_hook(lambda module, inputs, output: seen.update(x=inputs[0]))
+    net(obs, action)
+    assert torch.equal(seen["x"][:, 400:], action)
+    assert torch.equal(seen["x"][:, :400], net.state_layers(obs))
+
+
+def test_critic_needs_two_hidden_layers(cartpole_env):
+    with pytest.raises(ValueError, match="two hidden layers"):
+        make_critic(**_specs(cartpole_env), hidden_sizes=(64,))
