@@ -17,7 +17,7 @@ os.environ.pop("WANDB_API_KEY", None)
 REPO = Path(__file__).resolve().parent.parent
 # Tiny budgets shared by CLI runs: a few seconds each.
 TINY = ["total_frames=300", "init_random_frames=100", "eval_every=200", "eval_episodes=1",
-        "checkpoint_every=200", "progress=false", "buffer.batch_size=16"]
+        "checkpoint_every=200", "progress=false", "buffer.batch_size=16", "trainer.log_every=100"]
 
 
 def compose_config(overrides: list[str], run_dir: Path | str = "/tmp/ddpg_trl_test_run"):

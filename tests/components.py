@@ -1,0 +1,54 @@
+"""Small user-defined components, as a researcher would write them, to test the plug-in contracts."""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type
+from torchrl.modules import TanhModule
+
+
+def make_linear_actor(*, observation_spec, action_spec, **unused):
+    """A linear policy: same call contract as ``ddpg_trl.networks.make_actor``."""
+    net = nn.Linear(observation_spec.shape[-1], action_spec.shape[-1])
+    return _Seq(
+        TensorDictModule(net, in_keys=["observation"], out_keys=["pre"]),
+        TanhModule(in_keys=["pre"], out_keys=["action"], spec=action_spec),
+    )
+
+
+class _Seq(nn.Module):
+    """Run tensordict modules in order (a plain alternative to TensorDictSequential)."""
+
+    in_keys = ["observation"]
+    out_keys = ["action"]
+
+    def __init__(self, *modules):
+        super().__init__()
+        self.mods = nn.ModuleList(modules)
+
+    def forward(self, td):
+        for m in self.mods:
+            td = m(td)
+        return td
+
+
+class ConstantNoise(TensorDictModuleBase):
+    """Adds a fixed offset to the action while exploring; counts the frames it was stepped by."""
+
+    def __init__(self, spec, offset: float = 0.5):
+        super().__init__()
+        self.in_keys = ["action"]
+        self.out_keys = ["action"]
+        self.spec = spec
+        self.offset = offset
+        self.frames = 0
+
+    def forward(self, td):
+        if exploration_type() in (ExplorationType.RANDOM, None):
+            td.set("action", self.spec.project(td.get("action") + self.offset))
+        return td
+
+    def step(self, frames: int = 1) -> None:
+        self.frames += frames

@@ -1,0 +1,128 @@
+"""The command line as a user runs it: `python -m ddpg_trl.train` and `python -m ddpg_trl.evaluate`."""
+
+import json
+
+import pytest
+import torch
+
+from ddpg_trl.metrics import read_metrics
+from tests.conftest import TINY, run_module
+
+
+def _train(tmp_path, *args, name="run"):
+    run_dir = tmp_path / name
+    proc = run_module("ddpg_trl.train", *TINY, *args, f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    return proc, run_dir
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("cli")
+    proc, run_dir = _train(tmp_path, "+task=pendulum")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir
+
+
+def test_train_writes_config_metrics_and_checkpoints(trained_run):
+    config = (trained_run / "config.yaml").read_text()
+    assert "task_name: pendulum" in config and "${" not in config  # resolved
+    rows = read_metrics(trained_run)
+    assert all("frames" in r for r in rows)
+    keys = set().union(*rows)
+    assert {"eval/return_mean", "eval/return_std", "loss/critic", "loss/actor", "time/fps",
+            "train/episode_return"} <= keys
+    assert rows[-1]["frames"] == 300
+    ckpts = trained_run / "checkpoints"
+    assert (ckpts / "latest.pt").is_file() and (ckpts / "frames_000000300.pt").is_file()
+    assert (ckpts / "frames_000000200.pt").is_file()  # checkpoint_every=200
+    state = torch.load(ckpts / "latest.pt", weights_only=True)
+    assert state["counters"]["frames"] == 300
+    assert {"actor", "critic", "loss", "actor_optimizer", "critic_optimizer"} <= set(state)
+    assert any(k.startswith("target_actor_network_params") for k in state["loss"])
+
+
+def test_evaluate_prints_return_mean_and_std_as_json(trained_run, tmp_path):
+    proc = run_module("ddpg_trl.evaluate", f"checkpoint={trained_run}", "episodes=3", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["episodes"] == 3 and result["return_std"] >= 0
+    assert -2000 < result["return_mean"] <= 0  # Pendulum-v1 returns over 200 steps
+    again = json.loads(run_module("ddpg_trl.evaluate", f"checkpoint={trained_run}", "episodes=3",
+                                  cwd=tmp_path).stdout.strip().splitlines()[-1])
+    assert again["return_mean"] == result["return_mean"]  # deterministic
+
+
+@pytest.mark.parametrize("logger, produced", [("csv", "logs/scalars/eval/return_mean.csv"),
+                                              ("tensorboard", "tensorboard"),
+                                              ("wandb", "wandb"),
+                                              ("none", None)])
+def test_logger_backends(tmp_path, logger, produced):
+    proc, run_dir = _train(tmp_path, "+task=pendulum", f"logger={logger}", "total_frames=200",
+                           "checkpoint_every=1000")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "eval/return_mean" in (run_dir / "metrics.jsonl").read_text()
+    if produced:
+        assert (run_dir / produced).exists(), sorted(p.name for p in run_dir.rglob("*"))[:40]
+
+
+def test_dm_control_task_runs_end_to_end(tmp_path):
+    proc, run_dir = _train(tmp_path, "+task=cartpole_swingup", "eval_every=300")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    evals = [r for r in read_metrics(run_dir) if "eval/return_mean" in r]
+    assert [r["frames"] for r in evals] == [0, 300]
+    assert all(0 <= r["eval/return_mean"] <= 1000 for r in evals)
+
+
+def test_multirun_sweep_gives_each_run_its_directory(tmp_path):
+    proc = run_module("ddpg_trl.train", "-m", "+task=pendulum", "seed=0,1", *TINY,
+                      f"hydra.sweep.dir={tmp_path / 'sweep'}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    runs = sorted(p.parent.name for p in (tmp_path / "sweep").glob("*/metrics.jsonl"))
+    assert runs == ["pendulum_seed0_0", "pendulum_seed1_1"]
+
+
+@pytest.mark.parametrize("args, words", [
+    ([], ["no task", "cartpole_swingup", "halfcheetah"]),
+    (["+task=cartpole_swingupp"], ["unknown task 'cartpole_swingupp'", "cartpole_swingup"]),
+    (["-m", "+task=pendulum,nope"], ["unknown task 'nope'"]),
+    (["+task=pendulum", "total_frame=100"], ["total_frame"]),
+    (["+task=pendulum", "exploration.sigmaa=0.3"], ["sigmaa"]),
+    (["+task=pendulum", "target_update.tau=2"], ["target_update.tau"]),
+    (["+task=pendulum", "loss.gamma=-0.1"], ["loss.gamma"]),
+])
+def test_bad_input_exits_nonzero_with_one_clear_message(tmp_path, args, words):
+    proc = run_module("ddpg_trl.train", *args, cwd=tmp_path)
+    assert proc.returncode != 0
+    for word in words:
+        assert word in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_task_errors_create_no_run_directory(tmp_path):
+    run_module("ddpg_trl.train", "+task=nope", cwd=tmp_path)
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda p: p / "missing.pt", ["no checkpoint found", "missing.pt"]),
+    (lambda p: (p / "bad.pt").write_bytes(b"not a checkpoint") and p / "bad.pt", ["corrupt", "bad.pt"]),
+    (lambda p: None, ["checkpoint=PATH"]),
+])
+def test_evaluate_bad_checkpoint(tmp_path, make, words):
+    path = make(tmp_path)
+    args = [f"checkpoint={path}"] if path else []
+    proc = run_module("ddpg_trl.evaluate", *args, cwd=tmp_path)
+    assert proc.returncode != 0
+    for word in words:
+        assert word in proc.stderr, proc.stderr
+    if path is not None and path.exists():
+        assert path.read_bytes() == b"not a checkpoint"  # refused, not touched
+
+
+def test_refused_values_leave_no_run_directory_and_keep_earlier_runs(trained_run, tmp_path):
+    before = sorted(p.relative_to(trained_run) for p in trained_run.rglob("*"))
+    proc = run_module("ddpg_trl.train", "+task=pendulum", "target_update.tau=2",
+                      f"hydra.run.dir={tmp_path / 'refused'}", cwd=tmp_path)
+    assert proc.returncode != 0 and "target_update.tau" in proc.stderr
+    assert not (tmp_path / "refused").exists()
+    assert sorted(p.relative_to(trained_run) for p in trained_run.rglob("*")) == before

@@ -1,0 +1,112 @@
+"""Composition: every task x preset builds real components; overrides, typos, and user components."""
+
+
+import pytest
+import torch
+from hydra.errors import ConfigCompositionException
+from omegaconf.errors import ConfigKeyError
+
+from ddpg_trl.config import ConfigError, available_tasks, validate
+from ddpg_trl.networks import BatchNorm
+from tests.conftest import build, compose_config, fill
+
+TASKS = available_tasks()
+PAPER_TASKS = {"cartpole_swingup", "cartpole_balance", "pendulum_swingup", "reacher_easy", "reacher_hard",
+               "cheetah_run", "walker_walk", "walker_run", "hopper_stand", "hopper_hop", "finger_spin",
+               "ball_in_cup_catch", "halfcheetah", "hopper", "walker2d", "inverted_pendulum", "pendulum"}
+
+
+def test_all_documented_tasks_are_shipped():
+    assert PAPER_TASKS <= set(TASKS)
+
+
+@pytest.mark.parametrize("experiment", ["paper", "modern"])
+@pytest.mark.parametrize("task", TASKS)
+def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
+    trainer = build(tmp_path, f"experiment={experiment}", task=task)
+    env = trainer.eval_env
+    td = env.reset()
+    with torch.no_grad():
+        action = trainer.actor(td)["action"]
+    assert action.shape == env.action_spec.shape
+    assert env.action_spec.is_in(action)
+    has_bn = any(isinstance(m, BatchNorm) for m in trainer.actor.modules())
+    assert has_bn == (experiment == "paper")
+    assert trainer.buffer.batch_size == (64 if experiment == "paper" else 256)
+
+
+def test_modern_preset_values():
+    cfg = compose_config(["+task=cartpole_swingup", "experiment=modern"])
+    assert list(cfg.network.hidden_sizes) == [256, 256] and cfg.network.batch_norm is False
+    assert cfg.target_update.tau == 0.005 and cfg.optim.actor.lr == cfg.optim.critic.lr == 3e-4
+    assert cfg.exploration._target_.endswith("AdditiveGaussianModule") and cfg.exploration.std == 0.1
+
+
+def test_paper_preset_values():
+    cfg = compose_config(["+task=cartpole_swingup"])
+    assert list(cfg.network.hidden_sizes) == [400, 300] and cfg.network.batch_norm is True
+    assert cfg.target_update.tau == 0.001 and cfg.loss.gamma == 0.99
+    assert cfg.optim.actor.lr == 1e-4 and cfg.optim.critic.lr == 1e-3
+    assert cfg.optim.critic.weight_decay == 1e-2 and cfg.optim.actor.weight_decay == 0.0
+    assert cfg.buffer.batch_size == 64 and cfg.buffer.storage.max_size == 1_000_000
+    assert (cfg.exploration.theta, cfg.exploration.sigma) == (0.15, 0.2)
+
+
+def test_task_files_set_the_env_and_budget():
+    cfg = compose_config(["+task=walker_walk"])
+    assert (cfg.env.domain, cfg.env.task, cfg.task_name) == ("walker", "walk", "walker_walk")
+    gym = compose_config(["+task=halfcheetah"])
+    assert gym.env.env_name == "HalfCheetah-v5" and gym.env._target_.endswith("make_gym_env")
+
+
+def test_component_fields_are_overridable():
+    cfg = compose_config(["+task=cartpole_swingup", "exploration.sigma=0.3", "buffer.batch_size=256",
+                          "network.hidden_sizes=[256,256]"])
+    assert cfg.exploration.sigma == 0.3 and cfg.buffer.batch_size == 256
+    assert list(cfg.network.actor.hidden_sizes) == [256, 256]  # interpolated into both networks
+
+
+@pytest.mark.parametrize("override, key", [("total_frame=10", "total_frame"),
+                                           ("exploration.sigmaa=0.3", "sigmaa"),
+                                           ("seed=abc", "seed")])
+def test_typos_fail_at_composition_naming_the_key(override, key):
+    with pytest.raises((ConfigCompositionException, ConfigKeyError)) as info:
+        compose_config(["+task=cartpole_swingup", override])
+    assert key in str(info.value) + str(info.value.__cause__)
+
+
+@pytest.mark.parametrize("override, words", [
+    ("target_update.tau=1.5", "target_update.tau"), ("target_update.tau=0", "target_update.tau"),
+    ("loss.gamma=1.2", "loss.gamma"), ("optim.critic.lr=0", "optim.critic.lr"),
+    ("optim.actor.lr=-1e-4", "optim.actor.lr"), ("buffer.batch_size=2000000", "buffer.batch_size"),
+    ("total_frames=0", "total_frames"),
+])
+def test_impossible_values_are_refused(override, words):
+    cfg = compose_config(["+task=cartpole_swingup", override])
+    with pytest.raises(ConfigError, match=words.replace(".", r"\.")):
+        validate(cfg)
+
+
+def test_user_components_replace_ours_from_overrides(tmp_path):
+    conf = tmp_path / "user_conf" / "exploration"
+    conf.mkdir(parents=True)
+    (conf / "constant.yaml").write_text("_target_: tests.components.ConstantNoise\n_partial_: true\noffset: 0.25\n")
+    trainer = build(tmp_path, "network.actor._target_=tests.components.make_linear_actor",
+                    f"hydra.searchpath=[file://{tmp_path / 'user_conf'}]", "exploration=constant",
+                    "init_random_frames=0", "collector.frames_per_batch=20")
+    assert type(trainer.exploration).__name__ == "ConstantNoise"
+    assert type(trainer.actor).__name__ == "_Seq"
+    batch = next(iter(trainer.collector))
+    with torch.no_grad():
+        mu = trainer.actor(batch.select("observation").clone())["action"]
+    assert torch.allclose(batch["action"], (mu + 0.25).clamp(-1, 1), atol=1e-6)
+    trainer.exploration.step(20)
+    assert trainer.exploration.frames == 20
+    metrics = trainer.update(fill(trainer))  # the loss and optimisers work with the user's actor
+    assert set(metrics) >= {"loss/critic", "loss/actor"}
+
+
+def test_missing_task_is_reported():
+    cfg = compose_config([])
+    with pytest.raises(ConfigError, match="available tasks: .*cartpole_swingup"):
+        validate(cfg)

@@ -1,0 +1,64 @@
+"""Exploration noise as the collector applies it: correlated OU noise reset at episode starts, Gaussian
+noise, annealing by collected frames, and no noise in deterministic (test) mode."""
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from ddpg_trl.loss import module_mode
+from tests.conftest import build
+
+SMALL = ["network.hidden_sizes=[32,32]", "init_random_frames=0", "collector.frames_per_batch=1500",
+         "env.max_episode_steps=50"]
+
+
+def _collected_noise(trainer):
+    """One collector batch, and the noise in it: the action taken minus mu(s)."""
+    batch = next(iter(trainer.collector))
+    with torch.no_grad(), module_mode(False, trainer.actor), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mu = trainer.actor(batch.select("observation").clone())["action"]
+    return batch, (batch["action"] - mu).squeeze(-1).numpy()
+
+
+def _lag1_autocorrelation(x):
+    return float(np.corrcoef(x[:-1], x[1:])[0, 1])
+
+
+def test_ou_noise_is_temporally_correlated_and_resets_at_episode_start(tmp_path):
+    trainer = build(tmp_path, *SMALL, "exploration.sigma=0.6")
+    batch, noise = _collected_noise(trainer)
+    starts = batch["is_init"].squeeze(-1).numpy()
+    assert starts.sum() == 30  # 1500 frames of 50-step episodes
+    inside = ~starts & ~np.roll(starts, -1)
+    assert _lag1_autocorrelation(noise[inside]) > 0.9
+    # At an episode start the process begins again from mu = 0: far smaller than where it had wandered.
+    before_reset = np.roll(starts, -1) & ~starts
+    assert np.abs(noise[starts]).mean() < 0.3 * np.abs(noise[before_reset]).mean()
+
+
+def test_gaussian_noise_is_uncorrelated_with_the_configured_scale(tmp_path):
+    trainer = build(tmp_path, *SMALL, "exploration=gaussian", "exploration.std=0.1")
+    _, noise = _collected_noise(trainer)
+    assert abs(_lag1_autocorrelation(noise)) < 0.15
+    assert noise.std() == pytest.approx(0.1, rel=0.15)
+
+
+@pytest.mark.parametrize("exploration", ["ou", "gaussian"])
+def test_deterministic_mode_adds_no_noise(tmp_path, exploration):
+    trainer = build(tmp_path, f"exploration={exploration}")
+    policy = trainer.collector.policy
+    td = trainer.eval_env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert torch.equal(policy(td.clone())["action"], trainer.actor(td.clone())["action"])
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        assert not torch.equal(policy(td.clone())["action"], trainer.actor(td.clone())["action"])
+
+
+def test_noise_anneals_by_collected_frames(tmp_path):
+    trainer = build(tmp_path, "exploration.eps_end=0.0", "exploration.annealing_num_steps=600",
+                    "total_frames=300", "init_random_frames=300", "eval_episodes=1", "eval_every=1000",
+                    task="pendulum")
+    trainer.train()
+    assert trainer.frames == 300
+    assert trainer.exploration.eps.item() == pytest.approx(0.5, abs=1e-4)

@@ -1,0 +1,25 @@
+"""A short seeded run learns: it beats the uniform random policy by a clear margin."""
+
+import numpy as np
+
+from ddpg_trl.envs import make_gym_env
+from ddpg_trl.metrics import read_metrics
+from tests.conftest import run_module
+
+
+def _random_policy_return(episodes: int = 10) -> float:
+    env = make_gym_env("Pendulum-v1", seed=123)
+    return float(np.mean([env.rollout(1000)["next", "reward"].sum().item() for _ in range(episodes)]))
+
+
+def test_ddpg_beats_the_random_policy_on_pendulum(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=pendulum", "experiment=modern", "seed=0",
+                      "total_frames=6000", "init_random_frames=1000", "eval_every=6000", "eval_episodes=5",
+                      "logger=none", "progress=false", f"hydra.run.dir={run_dir}", cwd=tmp_path, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    evals = [r["eval/return_mean"] for r in read_metrics(run_dir) if "eval/return_mean" in r]
+    random_return = _random_policy_return()
+    assert random_return < -900  # Pendulum-v1: a random policy keeps the pole down
+    assert evals[-1] > random_return + 500, (evals, random_return)
+    assert evals[-1] > evals[0] + 300  # and it is learning, not a lucky initialisation
