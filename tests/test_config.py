@@ -110,3 +110,11 @@ def test_missing_task_is_reported():
     cfg = compose_config([])
     with pytest.raises(ConfigError, match="available tasks: .*cartpole_swingup"):
         validate(cfg)
+
+
+def test_memmap_buffer_stores_transitions_on_disk_in_the_run_directory(tmp_path):
+    trainer = build(tmp_path, "buffer=memmap")
+    batch = fill(trainer, 100)
+    assert batch.batch_size == (64,)
+    files = list((tmp_path / "run" / "replay_buffer").rglob("*.memmap"))
+    assert files and sum(f.stat().st_size for f in files) > 0
