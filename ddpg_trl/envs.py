@@ -22,13 +22,16 @@ from torchrl.envs import (
 )
 
 
-def _bookkeeping(env: EnvBase, max_episode_steps: int | None) -> TransformedEnv:
-    """Wrap ``env`` with episode bookkeeping; a dict observation is concatenated into ``observation``."""
+def _bookkeeping(env: EnvBase, max_episode_steps: int | None, seed: int | None) -> TransformedEnv:
+    """Wrap ``env`` with episode bookkeeping (a dict observation is concatenated) and seed it."""
     obs_keys = [k for k in env.observation_spec.keys() if k != "observation"]
     transforms = [InitTracker(), StepCounter(max_steps=max_episode_steps), DoubleToFloat(), RewardSum()]
     if obs_keys:
         transforms.append(CatTensors(in_keys=obs_keys, out_key="observation", del_keys=True))
-    return TransformedEnv(env, Compose(*transforms))
+    env = TransformedEnv(env, Compose(*transforms))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
 
 
 def make_dmcontrol_env(
@@ -58,10 +61,7 @@ def make_dmcontrol_env(
     """
     base = DMControlEnv(domain, task, from_pixels=False, pixels_only=False, frame_skip=frame_skip,
                         device=device)
-    env = _bookkeeping(base, max_episode_steps)
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+    return _bookkeeping(base, max_episode_steps, seed)
 
 
 def make_gym_env(
@@ -87,7 +87,4 @@ def make_gym_env(
         tensor([2.])
     """
     base = GymEnv(env_name, frame_skip=frame_skip, device=device)
-    env = _bookkeeping(base, max_episode_steps)
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+    return _bookkeeping(base, max_episode_steps, seed)
