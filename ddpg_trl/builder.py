@@ -13,7 +13,7 @@ node               called with
 ``exploration``    ``spec=`` (the action spec)
 ``loss``           ``actor_network=``, ``value_network=``
 ``target_update``  ``loss_module=``
-``optim.actor``    ``params=`` (the actor's parameters); ``optim.critic`` likewise
+``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
 ``collector``      ``create_env_fn=``, ``policy=`` (actor followed by the exploration module)
 ``logger``         nothing (a complete node, or empty for no logger)
 ``trainer``        every component above, ``metrics=``, ``run_dir=``, ``config=``
@@ -48,6 +48,20 @@ def build_networks(cfg: DictConfig, env):
     return instantiate(cfg.network.actor)(**specs).eval(), instantiate(cfg.network.critic)(**specs).eval()
 
 
+def parameter_groups(module: torch.nn.Module, decay_biases_and_norms: bool) -> list[dict]:
+    """Optimiser parameter groups: with ``decay_biases_and_norms=False`` only weight matrices (tensors of
+    two or more dims) keep the optimiser's weight decay; biases and batch-norm scales and shifts get none.
+
+    Decaying batch norm's scale pulls every normalised activation towards zero, and decaying the output
+    bias pulls Q towards zero, neither of which is what an L2 penalty on the weights is for.
+    """
+    params = [p for p in module.parameters() if p.requires_grad]
+    if decay_biases_and_norms:
+        return [{"params": params}]
+    return [{"params": [p for p in params if p.dim() >= 2]},
+            {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0}]
+
+
 def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     """Instantiate every component of ``cfg`` and wire them into a trainer.
 
@@ -77,8 +91,9 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
 
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
     target_update = instantiate(cfg.target_update)(loss_module=loss)
-    actor_optimizer = instantiate(cfg.optim.actor)(params=actor.parameters())
-    critic_optimizer = instantiate(cfg.optim.critic)(params=critic.parameters())
+    decay_all = cfg.optim.decay_biases_and_norms
+    actor_optimizer = instantiate(cfg.optim.actor)(params=parameter_groups(actor, decay_all))
+    critic_optimizer = instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all))
 
     buffer = instantiate(cfg.buffer)
     collector = instantiate(cfg.collector)(create_env_fn=train_env, policy=policy)

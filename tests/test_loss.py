@@ -96,3 +96,14 @@ def test_update_reports_finite_losses(tmp_path):
     metrics = trainer.update(fill(trainer))
     assert set(metrics) == {"loss/critic", "loss/actor", "train/q_mean"}
     assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
+
+
+def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
+    trainer = build(tmp_path)  # paper: weight decay 1e-2 on the critic, none on the actor
+    decayed, free = trainer.critic_optimizer.param_groups
+    assert decayed["weight_decay"] == 1e-2 and free["weight_decay"] == 0.0
+    assert all(p.dim() == 2 for p in decayed["params"]) and all(p.dim() == 1 for p in free["params"])
+    assert len(decayed["params"]) + len(free["params"]) == len(list(trainer.critic.parameters()))
+    assert all(g["weight_decay"] == 0.0 for g in trainer.actor_optimizer.param_groups)
+    everything = build(tmp_path / "all", "optim.decay_biases_and_norms=true").critic_optimizer.param_groups
+    assert len(everything) == 1 and everything[0]["weight_decay"] == 1e-2
