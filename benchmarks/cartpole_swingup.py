@@ -4,12 +4,13 @@ Each run is a real `python -m ddpg_trl.train` process; runs go in parallel (one 
 Writes benchmarks/results/cartpole_swingup.json with eval-return curves, final returns, the median final
 return per preset, frames/s, and whether the goal (median final return >= 850 with the better preset) is met.
 
-    python benchmarks/cartpole_swingup.py [--frames 100000] [--seeds 0 1 2] [--jobs 2]
+    python benchmarks/cartpole_swingup.py [--frames 100000] [--seeds 0 1 2] [--jobs 2] [--reuse]
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import subprocess
 import sys
@@ -24,24 +25,34 @@ REPO = Path(__file__).resolve().parent.parent
 GOAL = 850.0
 
 
-def run_one(preset: str, seed: int, frames: int, eval_every: int, run_root: Path) -> dict:
+def _finished(run_dir: Path, frames: int) -> bool:
+    from ddpg_trl.metrics import read_metrics
+
+    path = run_dir / "metrics.jsonl"
+    return path.is_file() and any(r.get("frames") == frames and "eval/return_mean" in r for r in read_metrics(path))
+
+
+def run_one(preset: str, seed: int, frames: int, eval_every: int, run_root: Path, reuse: bool) -> dict:
     run_dir = run_root / f"{preset}_seed{seed}"
     cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={preset}",
            f"seed={seed}", f"total_frames={frames}", f"eval_every={eval_every}", "eval_episodes=5",
            f"checkpoint_every={frames}", "logger=none", "progress=false", "threads=1",
            f"hydra.run.dir={run_dir}"]
     start = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    reused = reuse and _finished(run_dir, frames)
+    if not reused:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{preset} seed {seed} failed:\n{proc.stderr[-3000:]}")
     wall = time.perf_counter() - start
-    if proc.returncode != 0:
-        raise RuntimeError(f"{preset} seed {seed} failed:\n{proc.stderr[-3000:]}")
     from ddpg_trl.metrics import read_metrics
 
     rows = read_metrics(run_dir)
     curve = [(r["frames"], r["eval/return_mean"]) for r in rows if "eval/return_mean" in r]
     fps = [r["time/fps"] for r in rows if "time/fps" in r and r["frames"] > 10_000]
     return {"preset": preset, "seed": seed, "curve": curve, "final_return": curve[-1][1],
-            "fps_median": statistics.median(fps), "wall_s": wall}
+            "fps_median": statistics.median(fps), "wall_s": None if reused else wall, "reused": reused}
 
 
 def main() -> None:
@@ -51,12 +62,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--presets", nargs="+", default=["paper", "modern"])
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--reuse", action="store_true",
+                        help="keep finished runs already in benchmarks/runs/ instead of training them again")
     args = parser.parse_args()
     run_root = REPO / "benchmarks" / "runs" / "cartpole_swingup"
 
     jobs = [(p, s) for s in args.seeds for p in args.presets]
     with ThreadPoolExecutor(args.jobs) as pool:
-        runs = list(pool.map(lambda ps: run_one(*ps, args.frames, args.eval_every, run_root), jobs))
+        runs = list(pool.map(lambda ps: run_one(*ps, args.frames, args.eval_every, run_root, args.reuse), jobs))
 
     presets = {}
     for preset in args.presets:
@@ -67,7 +80,7 @@ def main() -> None:
             "median_final_return": statistics.median(finals),
             "fps_median": statistics.median(r["fps_median"] for r in mine),
             "curves": {str(r["seed"]): r["curve"] for r in mine},
-            "wall_s": [round(r["wall_s"], 1) for r in mine],
+            "wall_s": [r["wall_s"] and round(r["wall_s"], 1) for r in mine],
         }
     best = max(presets, key=lambda p: presets[p]["median_final_return"])
     write_result("cartpole_swingup", {
