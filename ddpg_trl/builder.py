@@ -58,8 +58,9 @@ def parameter_groups(module: torch.nn.Module, decay_biases_and_norms: bool) -> l
     params = [p for p in module.parameters() if p.requires_grad]
     if decay_biases_and_norms:
         return [{"params": params}]
-    return [{"params": [p for p in params if p.dim() >= 2]},
-            {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0}]
+    groups = [{"params": [p for p in params if p.dim() >= 2]},
+              {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0}]
+    return [g for g in groups if g["params"]]
 
 
 def build_trainer(cfg: DictConfig) -> DDPGTrainer:
