@@ -76,12 +76,11 @@ class DDPGTrainer:
     def train(self) -> dict[str, float]:
         """Run to ``total_frames``; return the last evaluation's metrics."""
         bar = tqdm(total=self.total_frames, disable=not self.progress, unit="frame", dynamic_ncols=True)
-        next_eval, next_ckpt, next_log = 0, self.checkpoint_every, self.log_every
+        next_eval, next_ckpt, next_log = self.eval_every, self.checkpoint_every, self.log_every
         losses: dict[str, list[float]] = defaultdict(list)
         owed_updates = 0.0
         last_time, last_frames = time.perf_counter(), 0
-        result = self.evaluate()
-        next_eval += self.eval_every
+        result = self.evaluate()  # the untrained policy: frame 0 of every learning curve
         for batch in self.collector:
             # Store what was collected; the noise anneals by the frames actually collected.
             frames = batch.numel()
