@@ -105,5 +105,13 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
         collector=collector, buffer=buffer, actor=actor, critic=critic, exploration=exploration,
         loss=loss, target_update=target_update, actor_optimizer=actor_optimizer,
         critic_optimizer=critic_optimizer, eval_env=eval_env, metrics=metrics, run_dir=run_dir,
-        config=OmegaConf.to_container(cfg, resolve=True),
+        config=_config_source(cfg, run_dir),
     )
+
+
+def _config_source(cfg: DictConfig, run_dir: Path) -> dict:
+    """The config with its interpolations kept, so a resumed run that changes ``total_frames`` changes
+    every value derived from it; only ``run_dir`` (Hydra's, unavailable later) is written out."""
+    source = OmegaConf.to_container(cfg, resolve=False)
+    source["run_dir"] = str(run_dir)
+    return source

@@ -4,10 +4,19 @@ Every factory returns a ``TransformedEnv`` whose observation is one float32 vect
 and which tracks episode starts (``is_init``, read by the OU noise to reset), step counts and episode
 returns (``episode_reward``). The ``env`` config group points at one of these with ``_partial_: true``;
 the builder calls it once for training and once for evaluation.
+
+dm_control tasks also write ``"physics_error"``: True on the step where the simulation diverged, which
+ends the episode as a truncation (see :class:`StableDMControlEnv`).
 """
 
 from __future__ import annotations
 
+import logging
+
+import torch
+from dm_control.rl.control import PhysicsError
+from tensordict import TensorDictBase
+from torchrl.data import Categorical
 from torchrl.envs import (
     CatTensors,
     Compose,
@@ -21,10 +30,74 @@ from torchrl.envs import (
     TransformedEnv,
 )
 
+log = logging.getLogger(__name__)
+
+PHYSICS_ERROR_KEY = "physics_error"
+
+
+class StableDMControlEnv(DMControlEnv):
+    """A ``DMControlEnv`` on which a diverged simulation ends the episode instead of raising.
+
+    When dm_control raises ``PhysicsError`` during a step, the step returns ``done=True``,
+    ``truncated=True``, ``terminated=False`` (a numerical blow-up is not a terminal state of the task, so
+    the TD target keeps bootstrapping), reward 0 (rewards of frame-skip sub-steps already taken are
+    dropped) and the last valid observation. The boolean entry ``"physics_error"`` (shaped like
+    ``"done"``, declared in the observation spec) is True on that step and False on every other step and
+    reset. The next ``reset()`` starts a clean episode.
+
+    Args:
+        env_name: suite domain, e.g. ``"cartpole"``.
+        task_name: task within the domain, e.g. ``"swingup"``.
+        **kwargs: passed to :class:`~torchrl.envs.DMControlEnv` (``from_pixels``, ``frame_skip``,
+            ``device``, ...).
+
+    Example:
+        >>> import numpy as np
+        >>> env = StableDMControlEnv("cartpole", "swingup")
+        >>> td = env.reset()
+        >>> env._env.physics.data.qvel[:] = np.nan  # make the next step diverge
+        >>> td = env.rand_step(td)
+        >>> td["next", "physics_error"].item(), td["next", "truncated"].item(), td["next", "terminated"].item()
+        (True, True, False)
+    """
+
+    def _make_specs(self, env) -> None:
+        super()._make_specs(env)
+        # The observation entries to replay when the physics diverges, before the flag joins the spec.
+        self._valid_obs_keys = list(self.observation_spec.keys(True, True))
+        # An info-like entry goes in the observation spec (as TorchRL's info readers do), not the done
+        # spec: it only explains why the episode ended, ``done``/``truncated`` already end it.
+        self.observation_spec[PHYSICS_ERROR_KEY] = Categorical(
+            n=2, shape=self.full_done_spec["done"].shape, dtype=torch.bool, device=self.device)
+        self._last_obs = None
+
+    def _remember(self, out: TensorDictBase) -> TensorDictBase:
+        out.set(PHYSICS_ERROR_KEY, self.observation_spec[PHYSICS_ERROR_KEY].zero())
+        # A copy: the returned tensors may be changed in place downstream.
+        self._last_obs = out.select(*self._valid_obs_keys).clone()
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        return self._remember(super()._reset(tensordict, **kwargs))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        try:
+            return self._remember(super()._step(tensordict))
+        except PhysicsError as err:
+            log.warning("dm_control physics diverged, ending the episode as a truncation: %s", err)
+        # dm_control raised before marking the episode over; mark it as after a last step, so that even a
+        # stray step() (without reset()) restarts the episode instead of stepping the diverged physics.
+        getattr(self._env, "_env", self._env)._reset_next_step = True  # unwraps the pixels wrapper
+        true = torch.ones(self.full_done_spec["done"].shape, dtype=torch.bool, device=self.device)
+        out = self._last_obs.clone()
+        out.update({self.reward_key: self.reward_spec.zero(), "done": true, "truncated": true.clone(),
+                    "terminated": ~true, PHYSICS_ERROR_KEY: true.clone()})
+        return out
+
 
 def _bookkeeping(env: EnvBase, max_episode_steps: int | None, seed: int | None) -> TransformedEnv:
     """Wrap ``env`` with episode bookkeeping (a dict observation is concatenated) and seed it."""
-    obs_keys = [k for k in env.observation_spec.keys() if k != "observation"]
+    obs_keys = [k for k in env.observation_spec if k not in ("observation", PHYSICS_ERROR_KEY)]
     transforms = [InitTracker(), StepCounter(max_steps=max_episode_steps), DoubleToFloat(), RewardSum()]
     if obs_keys:
         transforms.append(CatTensors(in_keys=obs_keys, out_key="observation", del_keys=True))
@@ -59,8 +132,8 @@ def make_dmcontrol_env(
         >>> env.observation_spec["observation"].shape
         torch.Size([5])
     """
-    base = DMControlEnv(domain, task, from_pixels=False, pixels_only=False, frame_skip=frame_skip,
-                        device=device)
+    base = StableDMControlEnv(domain, task, from_pixels=False, pixels_only=False, frame_skip=frame_skip,
+                              device=device)
     return _bookkeeping(base, max_episode_steps, seed)
 
 

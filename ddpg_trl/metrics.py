@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,23 @@ class MetricsWriter:
 
     def close(self) -> None:
         self._file.close()
+
+
+def truncate_metrics(run_dir: str | Path, frames: int) -> int:
+    """Drop the rows logged after ``frames`` (by a run killed after its last checkpoint); return how many.
+
+    The file is rewritten under a temporary name and renamed, so a kill here loses nothing.
+    """
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return 0
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    kept = [line for line in lines if json.loads(line)["frames"] <= frames]
+    if len(kept) < len(lines):
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text("".join(line + "\n" for line in kept))
+        os.replace(tmp, path)
+    return len(lines) - len(kept)
 
 
 def read_metrics(path: str | Path) -> list[dict[str, float]]:

@@ -2,7 +2,8 @@
 
 Actor: (BN) -> Linear 400 -> (BN) -> ReLU -> Linear 300 -> (BN) -> ReLU -> Linear -> tanh scaled to the
 action bounds. Critic: (BN) -> Linear 400 -> (BN) -> ReLU -> concat(action) -> Linear 300 -> ReLU ->
-Linear 1: the action enters at the second hidden layer, after the last normalization.
+Linear 1: the action enters at the second hidden layer, after the last normalization (``action_layer=1``;
+``0`` feeds it with the state to the first layer, as CleanRL and SB3 do).
 
 Hidden layers keep PyTorch's default initialisation, which is the paper's uniform(+-1/sqrt(fan_in)); the
 output layers are drawn uniformly in ``[-final_init, final_init]`` (3e-3 in the paper).
@@ -80,27 +81,34 @@ def make_actor(
 
 
 class CriticNet(nn.Module):
-    """Q(s, a) with the action joining at the second hidden layer (the paper's critic).
+    """Q(s, a) with the action joining at hidden layer ``action_layer`` (the paper: the second, ``1``).
 
     Args:
         obs_dim: size of the observation vector.
         action_dim: size of the action vector.
-        hidden_sizes: widths of the hidden layers; the action is concatenated to the first one's output.
-        batch_norm: normalise the state input and the first hidden layer (all layers before the action).
+        hidden_sizes: widths of the hidden layers.
+        batch_norm: normalise the state input and the hidden layers before the action joins.
         final_init: half-width of the uniform init of the output layer.
+        action_layer: how many hidden layers see the state alone before the action is concatenated;
+            ``0`` concatenates it to the input (CleanRL, SB3), ``1`` to the first hidden layer's output.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
-                 batch_norm: bool = True, final_init: float = 3e-3) -> None:
+                 batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1) -> None:
         super().__init__()
-        first, *rest = hidden_sizes
+        if not 0 <= action_layer < len(hidden_sizes):
+            raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
+        state_sizes, joint_sizes = hidden_sizes[:action_layer], hidden_sizes[action_layer:]
         layers: list[nn.Module] = [BatchNorm(obs_dim)] if batch_norm else []
-        layers.append(nn.Linear(obs_dim, first))
-        if batch_norm:
-            layers.append(BatchNorm(first))
-        layers.append(nn.ReLU())
+        width = obs_dim
+        for size in state_sizes:
+            layers.append(nn.Linear(width, size))
+            if batch_norm:
+                layers.append(BatchNorm(size))
+            layers.append(nn.ReLU())
+            width = size
         self.state_layers = nn.Sequential(*layers)
-        self.joint_layers = MLP(in_features=first + action_dim, out_features=1, num_cells=list(rest),
+        self.joint_layers = MLP(in_features=width + action_dim, out_features=1, num_cells=list(joint_sizes),
                                 activation_class=nn.ReLU)
         _init_final(self.joint_layers[-1], final_init)
 
@@ -115,6 +123,7 @@ def make_critic(
     hidden_sizes: Sequence[int] = (400, 300),
     batch_norm: bool = True,
     final_init: float = 3e-3,
+    action_layer: int = 1,
 ) -> ValueOperator:
     """Action-value critic: reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``.
 
@@ -124,6 +133,8 @@ def make_critic(
         hidden_sizes: widths of the hidden layers (at least two). Default ``(400, 300)`` (paper).
         batch_norm: normalise the layers before the action input. Default ``True`` (paper).
         final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
+        action_layer: number of state-only hidden layers before the action joins. Default ``1`` (paper:
+            the action enters at the second hidden layer); ``0`` concatenates it to the input.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -133,7 +144,6 @@ def make_critic(
         >>> critic(env.rand_step(env.reset()))["state_action_value"].shape
         torch.Size([1])
     """
-    if len(hidden_sizes) < 2:
-        raise ValueError("the critic needs at least two hidden layers: the action joins at the second")
-    net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init)
+    net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
+                    action_layer)
     return ValueOperator(net, in_keys=["observation", "action"])

@@ -1,6 +1,7 @@
 """Train DDPG: ``python -m ddpg_trl.train +task=cartpole_swingup [key=value ...]``.
 
-Compose the config, check it, build the components, run the loop.
+Compose the config, check it, build the components, run the loop. ``python -m ddpg_trl.train
+resume=RUN_DIR [total_frames=N]`` continues a run from its latest checkpoint instead.
 """
 
 from __future__ import annotations
@@ -11,25 +12,110 @@ from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from ddpg_trl.builder import build_trainer
-from ddpg_trl.config import ConfigError, check_task_argument, config_dir, validate
+from ddpg_trl.checkpoint import CheckpointError, find_checkpoint, load_checkpoint
+from ddpg_trl.config import (
+    ConfigError,
+    TrainConfig,
+    check_task_argument,
+    config_dir,
+    validate,
+)
+from ddpg_trl.metrics import truncate_metrics
+from ddpg_trl.trainer import DDPGTrainer, NonFiniteError, TrainingInterrupted
+
+RESUME_OVERRIDABLE = ("total_frames", "progress", "threads")  # what may change when a run continues
+RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holding these holds a run
 
 
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base=None)
 def _main(cfg: DictConfig) -> float:
+    run_dir = Path(cfg.run_dir)
     try:
         validate(cfg)
+        _refuse_existing_run(run_dir)
     except ConfigError as err:
-        _discard_fresh_run_dir(Path(cfg.run_dir))
+        _discard_fresh_run_dir(run_dir)
         sys.exit(f"error: {err}")
-    Path(cfg.run_dir).mkdir(parents=True, exist_ok=True)
-    Path(cfg.run_dir, "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    Path(run_dir, "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    return _run(build_trainer(cfg), run_dir)
+
+
+def resume(path: str, overrides: list[str]) -> float:
+    """Continue the run that ``path`` (a run directory or one of its checkpoint files) belongs to.
+
+    Args:
+        path: the run directory, or a checkpoint file under its ``checkpoints/``.
+        overrides: ``key=value`` changes, limited to ``RESUME_OVERRIDABLE`` (e.g. ``total_frames=200000``).
+
+    Example:
+        >>> resume("runs/cartpole_swingup/2026-12-13_10-00-00_seed0", ["total_frames=200000"])  # doctest: +SKIP
+    """
+    file = find_checkpoint(path)
+    run_dir = file.parent.parent if file.parent.name == "checkpoints" else Path(path)
+    if not (run_dir / "config.yaml").is_file():
+        raise CheckpointError(f"{str(run_dir)!r} holds no config.yaml: it is not a ddpg_trl run directory")
+    state = load_checkpoint(file)
+    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), state["config"])
+    _check_same_run(cfg, OmegaConf.load(run_dir / "config.yaml"), file)
+    cfg.run_dir = str(run_dir)  # the directory may have moved since the run started
+    for override in overrides:
+        key = override.partition("=")[0]
+        if key not in RESUME_OVERRIDABLE:
+            raise ConfigError(f"{key!r} cannot change when a run resumes (only {', '.join(RESUME_OVERRIDABLE)} "
+                              "can); start a new run instead")
+        cfg[key] = OmegaConf.from_dotlist([override])[key]
+    validate(cfg)
+    frames = state["counters"]["frames"]
+    if frames >= cfg.total_frames:
+        raise ConfigError(f"the run already has {frames} frames; pass total_frames=N with N > {frames} "
+                          "to train it further")
+    dropped = truncate_metrics(run_dir, frames)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     trainer = build_trainer(cfg)
-    result = trainer.train()
+    try:
+        notes = trainer.load_state_dict(state)
+    except (RuntimeError, KeyError, ValueError) as err:
+        raise CheckpointError(f"cannot resume from {str(file)!r}: {str(err).splitlines()[0]}") from err
+    print(f"resuming {run_dir} at frame {frames} from {file.name}"
+          + (f"; dropped {dropped} metric rows logged after it" if dropped else ""))
+    for note in notes:
+        print(f"note: {note}")
+    return _run(trainer, run_dir)
+
+
+def _run(trainer: DDPGTrainer, run_dir: Path) -> float:
+    try:
+        result = trainer.train()
+    except TrainingInterrupted as stop:
+        print(f"{stop}; continue with: python -m ddpg_trl.train resume={run_dir}", file=sys.stderr)
+        sys.exit(128 + stop.signum)
+    except NonFiniteError as err:
+        latest = run_dir / "checkpoints" / "latest.pt"
+        kept = f"the last good checkpoint is {latest}" if latest.is_file() else "no checkpoint was written"
+        sys.exit(f"error: training diverged: {err}; {kept}")
     print(f"final eval/return_mean {result['eval/return_mean']:.1f} at {trainer.frames} frames "
-          f"(run directory: {cfg.run_dir})")
+          f"(run directory: {run_dir})")
     return result["eval/return_mean"]
+
+
+def _check_same_run(checkpoint_cfg: DictConfig, run_cfg: DictConfig, file: Path) -> None:
+    """Refuse a checkpoint made for another task or network than the run directory's config describes."""
+    saved, expected = (OmegaConf.to_container(c, resolve=True) for c in (checkpoint_cfg, run_cfg))
+    for key in ("task_name", "env", "network"):
+        if saved.get(key) != expected.get(key):
+            raise CheckpointError(f"checkpoint {str(file)!r} was made with a different {key} than the run "
+                                  f"in {str(file.parent.parent)!r}: {saved.get(key)!r} vs {expected.get(key)!r}")
+
+
+def _refuse_existing_run(run_dir: Path) -> None:
+    found = [name for name in RUN_FILES if (run_dir / name).exists()]
+    if found:
+        raise ConfigError(f"run directory {str(run_dir)!r} already holds a run ({', '.join(found)}); "
+                          f"continue it with resume={run_dir} or choose another directory")
 
 
 def _discard_fresh_run_dir(run_dir: Path) -> None:
@@ -51,7 +137,21 @@ def _discard_fresh_run_dir(run_dir: Path) -> None:
 
 def main() -> None:
     """Console entry point (``ddpg-train``)."""
-    check_task_argument(sys.argv[1:])
+    argv = sys.argv[1:]
+    resume_args = [a for a in argv if a.startswith("resume=")]
+    if resume_args:
+        try:
+            resume(resume_args[-1].split("=", 1)[1], [a for a in argv if a not in resume_args])
+        except (CheckpointError, ConfigError, OmegaConfBaseException) as err:
+            sys.exit(f"error: {err}")
+        return
+    check_task_argument(argv)
+    for arg in argv:  # Hydra writes into an explicit run directory before the config is even checked
+        if arg.startswith(("hydra.run.dir=", "run_dir=")):
+            try:
+                _refuse_existing_run(Path(arg.split("=", 1)[1]))
+            except ConfigError as err:
+                sys.exit(f"error: {err}")
     _main()
 
 

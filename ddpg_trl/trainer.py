@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+import signal
 import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tensordict import TensorDictBase
+import torch
+from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from tqdm import tqdm
 
@@ -16,6 +19,21 @@ from ddpg_trl.checkpoint import save_checkpoint
 from ddpg_trl.evaluation import evaluate_policy
 from ddpg_trl.loss import module_mode
 from ddpg_trl.metrics import MetricsWriter
+from ddpg_trl.replay_journal import ReplayJournal
+from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
+
+
+class TrainingInterrupted(RuntimeError):
+    """SIGINT or SIGTERM arrived; the trainer finished its step and wrote a checkpoint."""
+
+    def __init__(self, signum: int, frames: int, checkpoint: Path) -> None:
+        self.signum, self.frames, self.checkpoint = signum, frames, checkpoint
+        super().__init__(f"{signal.Signals(signum).name} received: stopped at frame {frames} and saved "
+                         f"{checkpoint}")
+
+
+class NonFiniteError(RuntimeError):
+    """A loss or parameter became NaN or infinite; no checkpoint was written from that state."""
 
 
 class DDPGTrainer:
@@ -37,7 +55,7 @@ class DDPGTrainer:
         eval_env: environment for test episodes.
         metrics: where metrics go.
         run_dir: the run directory (checkpoints go to ``run_dir/checkpoints``).
-        config: the resolved config, stored in checkpoints.
+        config: the run's config (interpolations kept), stored in checkpoints.
         total_frames: frames to collect in total.
         init_random_frames: frames of uniform random actions before learning starts.
         eval_every: frames between evaluations.
@@ -67,63 +85,87 @@ class DDPGTrainer:
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
         self.progress = progress
-        self.frames = 0
-        self.updates = 0
-        self.last_eval_return = float("nan")
+        self.journal = ReplayJournal(self.run_dir / "replay")
+        self.frames = self.updates = self.physics_errors = 0
+        self.last_eval_return, self._last_eval_frames = float("nan"), None
+        self._owed_updates = 0.0  # fractional updates carried between batches (utd_ratio not an integer)
+        self._losses: dict[str, list[float]] = defaultdict(list)  # since the last log event
+        self._stop_signal: int | None = None
         self.actor.eval()
         self.critic.eval()
 
     def train(self) -> dict[str, float]:
-        """Run to ``total_frames``; return the last evaluation's metrics."""
-        bar = tqdm(total=self.total_frames, disable=not self.progress, unit="frame", dynamic_ncols=True)
-        next_eval, next_ckpt, next_log = self.eval_every, self.checkpoint_every, self.log_every
-        losses: dict[str, list[float]] = defaultdict(list)
-        owed_updates = 0.0
-        last_time, last_frames = time.perf_counter(), 0
-        result = self.evaluate()  # the untrained policy: frame 0 of every learning curve
-        for batch in self.collector:
-            # Store what was collected; the noise anneals by the frames actually collected.
-            frames = batch.numel()
-            self.frames += frames
-            self.buffer.extend(batch.reshape(-1))
-            self.exploration.step(frames)
-            self._log_finished_episodes(batch)
+        """Run to ``total_frames`` (continuing from ``frames`` after a resume); return the last evaluation.
 
-            # Learn: utd_ratio gradient steps per collected frame, once the random warm-up is over.
-            if self.frames >= self.init_random_frames and len(self.buffer) >= self.buffer.batch_size:
-                owed_updates += frames * self.utd_ratio
-                while owed_updates >= 1:
-                    for name, value in self.update(self.buffer.sample()).items():
-                        losses[name].append(value)
-                    owed_updates -= 1
+        Raises:
+            TrainingInterrupted: on SIGINT/SIGTERM, after writing a checkpoint.
+            NonFiniteError: when a loss or parameter stops being finite.
+        """
+        bar = tqdm(total=self.total_frames, initial=self.frames, disable=not self.progress, unit="frame",
+                   dynamic_ncols=True)
+        next_eval, next_ckpt, next_log = (self._after(n) for n in
+                                          (self.eval_every, self.checkpoint_every, self.log_every))
+        last_time, last_frames = time.perf_counter(), self.frames
+        result = self.evaluate() if self.frames == 0 else {}  # frame 0 of every learning curve
+        previous_handlers = self._catch_signals()
+        try:
+            for batch in self.collector:
+                # Store what was collected; the noise anneals by the frames actually collected.
+                frames = batch.numel()
+                self.frames += frames
+                self.buffer.extend(batch.reshape(-1))
+                self.exploration.step(frames)
+                self._log_finished_episodes(batch)
 
-            if self.frames >= next_log:
-                now = time.perf_counter()
-                fps = (self.frames - last_frames) / (now - last_time)
-                last_time, last_frames = now, self.frames
-                self.metrics.log({**{k: np.mean(v) for k, v in losses.items()}, "time/fps": fps,
-                                  "train/updates": self.updates}, self.frames)
-                losses.clear()
-                next_log += self.log_every
-                bar.set_postfix(fps=f"{fps:.0f}", eval_return=f"{self.last_eval_return:.1f}")
-            if self.frames >= next_eval:
+                # Learn: utd_ratio gradient steps per collected frame, once the random warm-up is over.
+                if self.frames >= self.init_random_frames and len(self.buffer) >= self.buffer.batch_size:
+                    self._owed_updates += frames * self.utd_ratio
+                    while self._owed_updates >= 1:
+                        for name, value in self.update(self.buffer.sample()).items():
+                            self._losses[name].append(value)
+                        self._owed_updates -= 1
+
+                if self.frames >= next_log:
+                    now = time.perf_counter()
+                    fps = (self.frames - last_frames) / (now - last_time)
+                    last_time, last_frames = now, self.frames
+                    self.metrics.log({**{k: np.mean(v) for k, v in self._losses.items()}, "time/fps": fps,
+                                      "train/updates": self.updates,
+                                      "train/physics_errors": self.physics_errors}, self.frames)
+                    self._losses.clear()
+                    next_log = self._after(self.log_every)
+                    bar.set_postfix(fps=f"{fps:.0f}", eval_return=f"{self.last_eval_return:.1f}")
+                if self.frames >= next_eval:
+                    result = self.evaluate()
+                    next_eval = self._after(self.eval_every)
+                if self.frames >= next_ckpt:
+                    self.save()
+                    next_ckpt = self._after(self.checkpoint_every)
+                bar.update(frames)
+                if self._stop_signal is not None:
+                    raise TrainingInterrupted(self._stop_signal, self.frames, self.save())
+            if self.frames != self._last_eval_frames:
                 result = self.evaluate()
-                next_eval += self.eval_every
-            if self.frames >= next_ckpt:
-                self.save()
-                next_ckpt += self.checkpoint_every
-            bar.update(frames)
-        bar.close()
-        self.collector.shutdown()
-        if self.frames != self._last_eval_frames:
-            result = self.evaluate()
-        self.save()
+            self.save()
+        finally:
+            bar.close()
+            self.collector.shutdown()
+            for signum, handler in previous_handlers.items():
+                signal.signal(signum, handler)
         return result
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """One gradient step of critic and actor on ``batch``, then a soft target update."""
+        """One gradient step of critic and actor on ``batch``, then a soft target update.
+
+        Raises:
+            NonFiniteError: if either loss is NaN or infinite (nothing is updated then).
+        """
         with module_mode(True, self.actor, self.critic):
             out = self.loss(batch)
+        values = {"loss/critic": out["loss_value"].item(), "loss/actor": out["loss_actor"].item()}
+        for name, value in values.items():
+            if not math.isfinite(value):
+                raise NonFiniteError(f"{name} is {value} at update {self.updates + 1} (frame {self.frames})")
         # The actor loss sees the critic through detached parameters, so one backward pass gives each
         # network only its own loss's gradient.
         self.actor_optimizer.zero_grad(set_to_none=True)
@@ -133,8 +175,7 @@ class DDPGTrainer:
         self.actor_optimizer.step()
         self.target_update.step()
         self.updates += 1
-        return {"loss/critic": out["loss_value"].item(), "loss/actor": out["loss_actor"].item(),
-                "train/q_mean": out["pred_value"].mean().item()}
+        return {**values, "train/q_mean": out["pred_value"].mean().item()}
 
     def evaluate(self) -> dict[str, float]:
         """Run the test episodes now and log ``eval/return_mean`` and ``eval/return_std``."""
@@ -146,7 +187,13 @@ class DDPGTrainer:
         return result
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything a checkpoint holds (the ``loss`` entry carries the target networks)."""
+        """Everything a checkpoint holds: networks (``loss`` carries the targets), optimisers, noise,
+        counters, the collector's position, the environments' simulator states and every RNG.
+
+        The replay buffer's contents go to the journal under ``run_dir/replay``, not in here.
+        """
+        collector = dict(self.collector.state_dict())
+        collector.pop("policy_state_dict", None)  # the same weights as "actor" and "exploration"
         return {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
@@ -154,15 +201,80 @@ class DDPGTrainer:
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "exploration": self.exploration.state_dict(),
-            "counters": {"frames": self.frames, "updates": self.updates},
+            "counters": {"frames": self.frames, "updates": self.updates, "physics_errors": self.physics_errors,
+                         "replay_written": self.buffer.write_count},
+            "loop": {"owed_updates": self._owed_updates, "losses": dict(self._losses),
+                     "last_eval_frames": self._last_eval_frames, "last_eval_return": self.last_eval_return},
+            # The collector's current step (observation, noise state) lives in its carrier tensordict.
+            "collector": {**collector, "carrier": self.collector._carrier.to_dict()},
+            "envs": {"train": env_state(self.collector.env), "eval": env_state(self.eval_env)},
+            "rng": rng_state(),
             "config": self.config,
         }
 
+    def load_state_dict(self, state: dict[str, Any]) -> list[str]:
+        """Continue from a checkpoint written by :meth:`state_dict` (and the replay journal beside it).
+
+        Returns:
+            Notes for the user about state that could not be restored exactly (empty when all was).
+        """
+        notes = []
+        for name in ("actor", "critic", "loss", "actor_optimizer", "critic_optimizer", "exploration"):
+            getattr(self, name).load_state_dict(state[name])
+        counters, loop = state["counters"], state["loop"]
+        self.frames, self.updates, self.physics_errors = (counters[k] for k in ("frames", "updates",
+                                                                                "physics_errors"))
+        self.journal.restore(self.buffer, counters["replay_written"])
+        self._owed_updates, self._last_eval_frames = loop["owed_updates"], loop["last_eval_frames"]
+        self.last_eval_return = loop["last_eval_return"]
+        self._losses = defaultdict(list, loop["losses"])
+        collector = dict(state["collector"])
+        carrier = collector.pop("carrier")
+        self.collector.load_state_dict(collector, strict=False)
+        if state["envs"]["train"] is not None:
+            set_env_state(self.collector.env, state["envs"]["train"])
+            self.collector._carrier.update(TensorDict(carrier, batch_size=self.collector._carrier.batch_size))
+        else:
+            self.collector.reset()
+            notes.append("this environment's simulator state cannot be saved: a new episode starts")
+        if state["envs"]["eval"] is not None:
+            set_env_state(self.eval_env, state["envs"]["eval"])
+        set_rng_state(state["rng"])
+        return notes
+
     def save(self) -> Path:
-        """Write a checkpoint under ``run_dir/checkpoints``."""
+        """Write a checkpoint under ``run_dir/checkpoints`` (and the new transitions to the journal).
+
+        Raises:
+            NonFiniteError: if a parameter is NaN or infinite; the last good checkpoint stays the latest.
+        """
+        for module in (self.actor, self.critic):
+            for name, param in module.named_parameters():
+                if not torch.isfinite(param).all():
+                    raise NonFiniteError(f"parameter {name} is not finite at frame {self.frames}")
+        self.journal.save(self.buffer)
         return save_checkpoint(self.state_dict(), self.run_dir / "checkpoints", self.frames)
 
+    def _after(self, every: int) -> int:
+        """The first multiple of ``every`` past the current frame count."""
+        return (self.frames // every + 1) * every
+
+    def _catch_signals(self) -> dict:
+        """Turn SIGINT/SIGTERM into a clean stop at the end of the current step (main thread only)."""
+        def stop(signum, frame):
+            self._stop_signal = signum
+
+        previous = {}
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[signum] = signal.signal(signum, stop)
+            except ValueError:  # not the main thread: leave signals to whoever owns it
+                pass
+        return previous
+
     def _log_finished_episodes(self, batch: TensorDictBase) -> None:
+        if ("next", "physics_error") in batch.keys(True):
+            self.physics_errors += int(batch["next", "physics_error"].sum())
         done = batch["next", "done"].squeeze(-1)
         if done.any():
             for value in batch["next", "episode_reward"][done].flatten().tolist():

@@ -1,7 +1,10 @@
 """Environment factories: the specs and bookkeeping every DDPG component relies on."""
 
+import numpy as np
 import pytest
 import torch
+from torchrl.collectors import Collector
+from torchrl.envs.utils import step_mdp
 
 from ddpg_trl.envs import make_dmcontrol_env, make_gym_env
 
@@ -45,3 +48,53 @@ def test_seed_makes_episodes_repeatable():
     b = make_gym_env("Pendulum-v1", seed=3).reset()["observation"]
     c = make_gym_env("Pendulum-v1", seed=4).reset()["observation"]
     assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def _diverge(env):
+    """Make the next step of a ``make_dmcontrol_env`` env raise a real dm_control ``PhysicsError``."""
+    env.base_env._env.physics.data.qvel[:] = np.nan  # MuJoCo flags mjWARN_BADQVEL, dm_control raises
+
+
+def test_physics_error_ends_the_episode_as_a_truncation():
+    env = make_dmcontrol_env("cartpole", "swingup", seed=0)
+    td = step_mdp(env.rand_step(env.reset()))
+    last_obs = td["observation"].clone()
+    _diverge(env)
+    td = env.rand_step(td)  # does not raise
+    nxt = td["next"]
+    assert nxt["done"].item() and nxt["truncated"].item() and nxt["physics_error"].item()
+    assert not nxt["terminated"].item()  # not a true terminal state: the TD target keeps bootstrapping
+    assert nxt["reward"].item() == 0
+    assert torch.equal(nxt["observation"], last_obs)  # the last valid observation, not the diverged one
+    assert torch.isfinite(nxt["observation"]).all()
+
+    td = env.reset()
+    assert not td["physics_error"].item() and td["is_init"].item()
+    rollout = env.rollout(20, break_when_any_done=False, tensordict=td)
+    assert not rollout["next", "physics_error"].any() and not rollout["next", "done"].any()
+    assert torch.isfinite(rollout["next", "observation"]).all()
+
+
+def test_ordinary_steps_report_no_physics_error(cartpole_env):
+    rollout = cartpole_env.rollout(50)
+    assert rollout["physics_error"].shape == rollout["next", "done"].shape
+    assert not rollout["physics_error"].any() and not rollout["next", "physics_error"].any()
+    assert cartpole_env.observation_spec["observation"].shape == (5,)  # the flag is not concatenated in
+
+
+def test_collector_batches_carry_physics_error():
+    env = make_dmcontrol_env("cartpole", "swingup", seed=0)
+    collector = Collector(env, policy=None, frames_per_batch=8, total_frames=24)
+    batches = []
+    for i, batch in enumerate(collector):
+        batches.append(batch)
+        if i == 0:
+            _diverge(env)  # the second batch starts on diverged physics
+    collector.shutdown()
+    first, second, third = batches
+    assert not first["next", "physics_error"].any()
+    assert second["next", "physics_error"][0].item() and second["next", "truncated"][0].item()
+    assert not second["next", "terminated"].any()
+    # The collector reset the env: the rest of the batch is a clean episode.
+    assert not second["next", "physics_error"][1:].any() and second["is_init"][1].item()
+    assert not third["next", "physics_error"].any()

@@ -90,6 +90,19 @@ def test_action_enters_the_critic_at_the_second_hidden_layer():
     assert torch.equal(seen["x"][:, :400], net.state_layers(obs))
 
 
-def test_critic_needs_two_hidden_layers(cartpole_env):
-    with pytest.raises(ValueError, match="two hidden layers"):
-        make_critic(**_specs(cartpole_env), hidden_sizes=(64,))
+def test_action_can_enter_the_critic_at_the_input():
+    env = make_dmcontrol_env("cheetah", "run")
+    net = make_critic(**_specs(env), hidden_sizes=(64, 32), batch_norm=False, action_layer=0).module
+    assert not any(isinstance(m, nn.Linear) for m in net.state_layers.modules())
+    first = [m for m in net.joint_layers.modules() if isinstance(m, nn.Linear)][0]
+    assert first.in_features == 17 + 6
+    seen = {}
+    first.register_forward_hook(lambda module, inputs, output: seen.update(x=inputs[0]))
+    obs, action = torch.randn(4, 17), torch.randn(4, 6)
+    net(obs, action)
+    assert torch.equal(seen["x"], torch.cat([obs, action], -1))
+
+
+def test_critic_action_layer_must_name_a_hidden_layer(cartpole_env):
+    with pytest.raises(ValueError, match="action_layer"):
+        make_critic(**_specs(cartpole_env), hidden_sizes=(64,), action_layer=1)

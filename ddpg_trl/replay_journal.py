@@ -1,0 +1,88 @@
+"""Incremental replay-buffer snapshots: each checkpoint stores only the transitions written since the last.
+
+A replay buffer of a million transitions is too big to rewrite at every checkpoint. The journal appends one
+chunk file per checkpoint, ``{first:012d}_{end:012d}.pt``, holding the transitions with write numbers
+``first .. end-1``. Restoring replays the chunks into an empty buffer at their original positions, which
+rebuilds the buffer exactly as it was, including after the ring has wrapped. Chunks whose transitions
+have all been overwritten are deleted, so the journal never holds much more than one buffer's worth.
+
+Example:
+    >>> journal = ReplayJournal(run_dir / "replay")        # doctest: +SKIP
+    >>> journal.save(buffer)                               # at each checkpoint
+    >>> journal.restore(new_buffer, written=100_000)       # on resume
+"""
+
+from __future__ import annotations
+
+import os
+from itertools import pairwise
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import ReplayBuffer
+
+
+class ReplayJournal:
+    """Chunked, append-only copy of a round-robin replay buffer's contents.
+
+    Args:
+        directory: where the chunk files go (created when the first one is written).
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+
+    def save(self, buffer: ReplayBuffer) -> None:
+        """Write the transitions added to ``buffer`` since the last saved chunk, and prune dead chunks."""
+        written, capacity = buffer.write_count, buffer.storage.max_size
+        first = self._chunks()[-1][1] if self._chunks() else 0
+        if written > first:
+            if written - first > capacity:
+                raise ValueError(f"{written - first} transitions since the last checkpoint exceed the buffer "
+                                 f"capacity {capacity}: checkpoint at least once per buffer length")
+            positions = torch.arange(first, written) % capacity
+            self.directory.mkdir(parents=True, exist_ok=True)
+            path = self.directory / f"{first:012d}_{written:012d}.pt"
+            tmp = path.with_name(path.name + ".tmp")
+            torch.save(buffer.storage.get(positions).to_dict(), tmp)
+            os.replace(tmp, path)  # a kill mid-write leaves only a .tmp file, which restore ignores
+        for start, end, path in self._chunks():
+            if end <= written - capacity:
+                path.unlink()
+
+    def restore(self, buffer: ReplayBuffer, written: int) -> None:
+        """Refill the empty ``buffer`` as it was when ``written`` transitions had been added.
+
+        Chunks beyond ``written`` (from a run killed after its last checkpoint) are deleted first.
+
+        Raises:
+            ValueError: if the chunks do not cover the transitions still in the buffer at ``written``.
+        """
+        capacity = buffer.storage.max_size
+        chunks = []
+        for start, end, path in self._chunks():
+            if end > written:
+                path.unlink()
+            elif end > written - capacity:
+                chunks.append((start, end, path))
+        contiguous = all(a[1] == b[0] for a, b in pairwise(chunks))
+        if written and not (chunks and chunks[0][0] <= max(0, written - capacity) and contiguous
+                            and chunks[-1][1] == written):
+            raise ValueError(f"the replay journal in {str(self.directory)!r} does not hold the transitions "
+                             f"the buffer had after {written} writes")
+        if not chunks:
+            return
+        buffer._writer.load_state_dict({"_cursor": chunks[0][0] % capacity, "_write_count": chunks[0][0]})
+        for start, end, path in chunks:
+            buffer.extend(TensorDict(torch.load(path, weights_only=True), batch_size=[end - start]))
+
+    def _chunks(self) -> list[tuple[int, int, Path]]:
+        if not self.directory.is_dir():
+            return []
+        found = []
+        for path in self.directory.glob("*_*.pt"):
+            first, end = path.stem.split("_")
+            found.append((int(first), int(end), path))
+        return sorted(found)
+
