@@ -1,0 +1,130 @@
+"""Runs that survive: a killed or signalled run, resumed, is the run that would have happened."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from ddpg_trl.checkpoint import load_checkpoint, save_checkpoint
+from ddpg_trl.metrics import read_metrics
+from tests.conftest import REPO, run_module
+
+# Paper preset (batch norm, OU noise) on small networks; 1000-step episodes, so checkpoints at 800 and
+# 1600 fall inside episodes and the simulator state has to travel with them.
+ARGS = ["+task=cartpole_swingup", "total_frames=2400", "init_random_frames=300", "eval_every=800",
+        "eval_episodes=1", "checkpoint_every=800", "progress=false", "buffer.batch_size=16",
+        "trainer.log_every=200", "network.hidden_sizes=[32,32]", "logger=none", "buffer.storage.max_size=1000"]
+
+
+def _comparable(run_dir: Path) -> list[dict]:
+    return [{k: v for k, v in row.items() if k != "time/fps"} for row in read_metrics(run_dir)]
+
+
+def _start(run_dir: Path, *extra: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    return subprocess.Popen([sys.executable, "-m", "ddpg_trl.train", *ARGS, *extra, f"hydra.run.dir={run_dir}"],
+                            cwd=run_dir.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_until(proc: subprocess.Popen, ready, timeout: float = 240) -> None:
+    deadline = time.monotonic() + timeout
+    while not ready():
+        assert proc.poll() is None, proc.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, "the run never got there"
+        time.sleep(0.05)
+
+
+def _frames_logged(run_dir: Path) -> int:
+    path = run_dir / "metrics.jsonl"
+    return read_metrics(path)[-1]["frames"] if path.is_file() and path.stat().st_size else 0
+
+
+def _resume(run_dir: Path) -> None:
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", cwd=run_dir.parent)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming" in proc.stdout
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("resume") / "full"
+    proc = _start(run_dir)
+    assert proc.wait(300) == 0, proc.communicate()[1][-3000:]
+    return _comparable(run_dir)
+
+
+@pytest.mark.parametrize("kill_when", ["at_checkpoint", "between_checkpoints"])
+def test_sigkilled_run_resumes_to_the_same_metrics(tmp_path, uninterrupted, kill_when):
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir)
+    if kill_when == "at_checkpoint":
+        _wait_until(proc, lambda: (run_dir / "checkpoints" / "frames_000000800.pt").exists())
+    else:
+        _wait_until(proc, lambda: _frames_logged(run_dir) >= 1200)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    _resume(run_dir)
+    assert _comparable(run_dir) == uninterrupted  # bitwise: every loss, Q value and return
+
+
+def test_sigterm_checkpoints_mid_episode_and_resumes_exactly(tmp_path, uninterrupted):
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir, "buffer=memmap")
+    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert "SIGTERM" in stderr and f"resume={run_dir}" in stderr
+    stopped_at = load_checkpoint(run_dir)["counters"]["frames"]
+    assert 1000 <= stopped_at < 2400 and stopped_at % 800 != 0  # a checkpoint of its own, mid-episode
+    _resume(run_dir)
+    assert _comparable(run_dir) == uninterrupted
+
+
+def test_a_finished_run_extends_with_total_frames(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir, "total_frames=800")
+    assert proc.wait(300) == 0
+    refused = run_module("ddpg_trl.train", f"resume={run_dir}", cwd=tmp_path)
+    assert refused.returncode != 0 and "total_frames=N with N > 800" in refused.stderr
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=1200", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert read_metrics(run_dir)[-1]["frames"] == 1200
+    assert "total_frames: 1200" in (run_dir / "config.yaml").read_text()
+
+
+_WRITER = """
+import sys, torch
+from ddpg_trl.checkpoint import save_checkpoint
+big = torch.zeros(40_000_000)  # 160 MB: each write takes long enough to be killed inside it
+for frames in range(1, 1000):
+    save_checkpoint({"actor": {"w": big}, "config": {}, "counters": {"frames": frames}}, sys.argv[1], frames)
+    print(frames, flush=True)
+"""
+
+
+def test_a_kill_inside_a_checkpoint_write_keeps_the_previous_checkpoint(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(tmp_path)], env=env, stdout=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline().strip() == "1"  # one complete checkpoint exists
+    _wait_until(proc, lambda: (tmp_path / "frames_000000002.pt.tmp").exists())  # the second one is being written
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    state = load_checkpoint(tmp_path)
+    assert state["counters"]["frames"] in (1, 2)  # a whole checkpoint, never a partial one
+    assert state["actor"]["w"].numel() == 40_000_000
+
+
+def test_checkpoint_files_are_renamed_into_place(tmp_path):
+    save_checkpoint({"actor": {}, "config": {}, "counters": {"frames": 5}}, tmp_path, 5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames_000000005.pt", "latest.pt"]
+    assert os.path.samefile(tmp_path / "latest.pt", tmp_path / "frames_000000005.pt")
+    assert torch.load(tmp_path / "latest.pt", weights_only=True)["counters"]["frames"] == 5
