@@ -94,6 +94,9 @@ def validate(cfg) -> None:
     checks = [
         (cfg.total_frames > 0, "total_frames must be positive"),
         (cfg.init_random_frames >= 0, "init_random_frames must be >= 0"),
+        (cfg.total_frames >= cfg.init_random_frames,
+         f"total_frames ({cfg.total_frames}) is below init_random_frames ({cfg.init_random_frames}): "
+         "the run would end before learning starts"),
         (cfg.eval_every > 0, "eval_every must be positive"),
         (cfg.eval_episodes > 0, "eval_episodes must be positive"),
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),

@@ -1,0 +1,118 @@
+"""Bad input: one clear message, a non-zero exit, and no earlier run's files touched (docs/bad_input.md)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from tests.conftest import REPO, TINY, run_module
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two finished earlier runs, which no refused command may touch."""
+    root = tmp_path_factory.mktemp("earlier")
+    for task in ("pendulum", "cartpole_swingup"):
+        proc = run_module("ddpg_trl.train", f"+task={task}", *TINY, f"hydra.run.dir={root / task}", cwd=root)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    return root
+
+
+def _copy_run(runs: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(runs / "pendulum", tmp_path / "copy"))
+
+
+def _truncated(runs, tmp_path):
+    run = _copy_run(runs, tmp_path)
+    latest = run / "checkpoints" / "latest.pt"
+    data = latest.read_bytes()
+    latest.unlink()  # a hard link: truncate a fresh file, not the frames_N.pt it points at
+    latest.write_bytes(data[: len(data) // 2])
+    return run
+
+
+def _other_task(runs, tmp_path):
+    run = _copy_run(runs, tmp_path)
+    (run / "checkpoints" / "latest.pt").unlink()
+    shutil.copy(runs / "cartpole_swingup" / "checkpoints" / "latest.pt", run / "checkpoints" / "latest.pt")
+    return run
+
+
+def _wrong_shape(runs, tmp_path):
+    state = torch.load(runs / "pendulum" / "checkpoints" / "latest.pt", weights_only=True)
+    state["config"]["network"]["hidden_sizes"] = [64, 64]  # the stored weights are 400-300
+    torch.save(state, tmp_path / "reshaped.pt")
+    return tmp_path / "reshaped.pt"
+
+
+# (case, command, arguments; "{run}" is the earlier pendulum run, "{path}" what `prepare` made)
+CASES = [
+    ("no task", "train", [], None, ["no task was given", "cartpole_swingup", "halfcheetah"]),
+    ("unknown task", "train", ["+task=cartpole_swingupp"], None,
+     ["unknown task 'cartpole_swingupp'", "available tasks"]),
+    ("unknown task in a sweep", "train", ["-m", "+task=pendulum,nope"], None, ["unknown task 'nope'"]),
+    ("misspelt top-level key", "train", ["+task=pendulum", "total_frame=100"], None, ["total_frame"]),
+    ("misspelt component key", "train", ["+task=pendulum", "exploration.sigmaa=0.3"], None, ["sigmaa"]),
+    ("tau outside (0, 1]", "train", ["+task=pendulum", "target_update.tau=2"], None,
+     ["target_update.tau must lie in (0, 1]"]),
+    ("tau of zero", "train", ["+task=pendulum", "target_update.tau=0"], None, ["target_update.tau must lie"]),
+    ("gamma outside [0, 1]", "train", ["+task=pendulum", "loss.gamma=-0.1"], None,
+     ["loss.gamma must lie in [0, 1]"]),
+    ("zero learning rate", "train", ["+task=pendulum", "optim.actor.lr=0"], None,
+     ["optim.actor.lr must be positive"]),
+    ("negative learning rate", "train", ["+task=pendulum", "optim.critic.lr=-1e-3"], None,
+     ["optim.critic.lr must be positive"]),
+    ("batch larger than the buffer", "train", ["+task=pendulum", "buffer.batch_size=2000",
+                                               "buffer.storage.max_size=1000"], None,
+     ["buffer.batch_size (2000) exceeds buffer.storage.max_size (1000)"]),
+    ("total frames below the random frames", "train", ["+task=pendulum", "total_frames=100",
+                                                       "init_random_frames=1000"], None,
+     ["total_frames (100) is below init_random_frames (1000)"]),
+    ("run directory exists", "train", ["+task=pendulum", "hydra.run.dir={run}"], None,
+     ["already holds a run", "resume="]),
+    ("evaluate: no checkpoint given", "evaluate", [], None, ["no checkpoint given", "checkpoint=PATH"]),
+    ("evaluate: checkpoint does not exist", "evaluate", ["checkpoint={path}"], lambda r, t: t / "missing.pt",
+     ["no checkpoint found", "missing.pt"]),
+    ("evaluate: corrupt checkpoint", "evaluate", ["checkpoint={path}"], _truncated,
+     ["is corrupt or unreadable"]),
+    ("evaluate: network shape mismatch", "evaluate", ["checkpoint={path}"], _wrong_shape,
+     ["does not match the network"]),
+    ("resume: checkpoint does not exist", "train", ["resume={path}"], lambda r, t: t / "nowhere",
+     ["no checkpoint found", "nowhere"]),
+    ("resume: corrupt checkpoint", "train", ["resume={path}"], _truncated, ["is corrupt or unreadable"]),
+    ("resume: checkpoint from another task", "train", ["resume={path}"], _other_task,
+     ["different task_name", "'cartpole_swingup' vs 'pendulum'"]),
+    ("resume: changed hyperparameter", "train", ["resume={path}", "exploration.sigma=0.3"], _copy_run,
+     ["'exploration.sigma' cannot change when a run resumes"]),
+    ("resume: run already finished", "train", ["resume={path}"], _copy_run,
+     ["already has 300 frames", "total_frames=N"]),
+]
+
+
+@pytest.mark.parametrize("case, command, args, prepare, words", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_gets_one_message_and_touches_nothing(runs, tmp_path, case, command, args, prepare, words):
+    path = prepare(runs, tmp_path) if prepare else None
+    args = [a.format(run=runs / "pendulum", path=path) for a in args]
+    before, prepared = _snapshot(runs), _snapshot(tmp_path)
+    proc = run_module(f"ddpg_trl.{command}", *args, cwd=tmp_path)
+    assert proc.returncode != 0
+    for word in words:
+        assert word in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) <= 8, proc.stderr
+    assert _snapshot(runs) == before  # earlier runs untouched
+    assert _snapshot(tmp_path) == prepared  # no run directory made, nothing prepared modified
+
+
+def test_every_case_is_in_the_docs_table():
+    table = (REPO / "docs" / "bad_input.md").read_text()
+    for case, _, _, _, words in CASES:
+        assert f"| {case} |" in table, case
+        assert words[0] in table, words[0]

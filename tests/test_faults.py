@@ -1,0 +1,30 @@
+"""Faults during training: divergence stops the run cleanly; an unstable simulation only ends an episode."""
+
+import numpy as np
+
+from ddpg_trl.checkpoint import load_checkpoint
+from ddpg_trl.metrics import read_metrics
+from tests.conftest import build, run_module
+
+
+def test_a_diverging_run_stops_naming_the_loss_and_keeps_the_last_good_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=pendulum", "total_frames=300", "init_random_frames=100",
+                      "checkpoint_every=50", "eval_every=1000", "eval_episodes=1", "progress=false",
+                      "buffer.batch_size=16", "logger=none", "optim.critic.lr=1e30", "optim.actor.lr=1e30",
+                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 1
+    assert "training diverged: loss/critic is nan" in proc.stderr and "(frame 100)" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert load_checkpoint(run_dir)["counters"]["frames"] == 50  # written before learning began
+
+
+def test_physics_error_ends_the_episode_and_is_counted(tmp_path):
+    trainer = build(tmp_path, "total_frames=40", "init_random_frames=40", "eval_every=1000", "eval_episodes=1",
+                    "checkpoint_every=1000", "collector.frames_per_batch=20", "trainer.log_every=20")
+    trainer.collector.env.base_env._env.physics.data.qvel[:] = np.nan  # the next step diverges
+    trainer.train()
+    rows = read_metrics(tmp_path / "run")
+    assert [r["train/physics_errors"] for r in rows if "train/physics_errors" in r] == [1, 1]
+    assert any("train/episode_return" in r for r in rows)  # the broken episode ended; training went on
+    assert trainer.frames == 40
