@@ -50,6 +50,7 @@ class TrainConfig:
     threads: int = 1  # torch intra-op threads; on small CPUs, 1 avoids collector/learner contention
     progress: bool = True  # show a progress bar
     run_dir: Optional[str] = None  # the run's output directory (Hydra's, unless set)
+    resume: Optional[str] = None  # a run directory to continue, or "auto": continue run_dir if it has a checkpoint
     env: Any = field(default_factory=dict)
     network: Any = field(default_factory=dict)
     exploration: Any = field(default_factory=dict)

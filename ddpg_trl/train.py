@@ -1,7 +1,8 @@
 """Train DDPG: ``python -m ddpg_trl.train +task=cartpole_swingup [key=value ...]``.
 
 Compose the config, check it, build the components, run the loop. ``python -m ddpg_trl.train
-resume=RUN_DIR [total_frames=N]`` continues a run from its latest checkpoint instead.
+resume=RUN_DIR [total_frames=N]`` continues a run from its latest checkpoint instead; ``resume=auto`` (for
+launchers that requeue jobs) continues the run directory when it holds a checkpoint and starts it otherwise.
 """
 
 from __future__ import annotations
@@ -33,23 +34,31 @@ RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holdi
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base=None)
 def _main(cfg: DictConfig) -> float:
     run_dir = Path(cfg.run_dir)
+    if cfg.resume == "auto" and (run_dir / "checkpoints" / "latest.pt").is_file():
+        return _auto_resume(cfg, run_dir)
     try:
         validate(cfg)
-        _refuse_existing_run(run_dir)
+        if cfg.resume != "auto":  # auto with no checkpoint: the run died before its first; start it again
+            _refuse_existing_run(run_dir)
     except ConfigError as err:
         _discard_fresh_run_dir(run_dir)
         sys.exit(f"error: {err}")
+    if cfg.resume == "auto" and any((run_dir / name).exists() for name in RUN_FILES):
+        truncate_metrics(run_dir, -1)
+        shutil.rmtree(run_dir / "replay", ignore_errors=True)
+        print(f"restarting {run_dir}: it stopped before its first checkpoint")
     run_dir.mkdir(parents=True, exist_ok=True)
     Path(run_dir, "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     return _run(build_trainer(cfg), run_dir)
 
 
-def resume(path: str, overrides: list[str]) -> float:
+def resume(path: str, overrides: list[str], finished_ok: bool = False) -> float:
     """Continue the run that ``path`` (a run directory or one of its checkpoint files) belongs to.
 
     Args:
         path: the run directory, or a checkpoint file under its ``checkpoints/``.
         overrides: ``key=value`` changes, limited to ``RESUME_OVERRIDABLE`` (e.g. ``total_frames=200000``).
+        finished_ok: return quietly, rather than fail, when the run has all its frames already.
 
     Example:
         >>> resume("runs/cartpole_swingup/2026-12-13_10-00-00_seed0", ["total_frames=200000"])  # doctest: +SKIP
@@ -70,6 +79,9 @@ def resume(path: str, overrides: list[str]) -> float:
         cfg[key] = OmegaConf.from_dotlist([override])[key]
     validate(cfg)
     frames = state["counters"]["frames"]
+    if frames >= cfg.total_frames and finished_ok:
+        print(f"{run_dir} already has its {frames} frames: nothing to do")
+        return float("nan")
     if frames >= cfg.total_frames:
         raise ConfigError(f"the run already has {frames} frames; pass total_frames=N with N > {frames} "
                           "to train it further")
@@ -85,6 +97,38 @@ def resume(path: str, overrides: list[str]) -> float:
     for note in notes:
         print(f"note: {note}")
     return _run(trainer, run_dir)
+
+
+def _auto_resume(cfg: DictConfig, run_dir: Path) -> float:
+    """Continue a requeued or relaunched job (or leave it be if it has finished) when its config is the
+    run's own, apart from what a resume may change."""
+    try:
+        saved = OmegaConf.create(load_checkpoint(run_dir)["config"])
+    except CheckpointError as err:
+        sys.exit(f"error: {err}")
+    free = ("run_dir", "resume", *RESUME_OVERRIDABLE)
+    current = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+    changed = [k for k in _changed_keys(saved, current) if k.split(".")[0] not in free]
+    if changed:
+        sys.exit(f"error: resume=auto found a run in {str(run_dir)!r} whose {changed[0]} differs from this "
+                 "command's; use another run directory for a different experiment")
+    return _resume_or_exit(str(run_dir), [f"{k}={cfg[k]}" for k in RESUME_OVERRIDABLE], finished_ok=True)
+
+
+def _changed_keys(a, b, prefix: str = "") -> list[str]:
+    """Dotted keys whose (unresolved) values differ between two configs."""
+    a = OmegaConf.to_container(a, resolve=False) if OmegaConf.is_config(a) else a
+    b = OmegaConf.to_container(b, resolve=False) if OmegaConf.is_config(b) else b
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return [] if a == b else [prefix.rstrip(".")]
+    return [k for key in sorted(set(a) | set(b)) for k in _changed_keys(a.get(key), b.get(key), f"{prefix}{key}.")]
+
+
+def _resume_or_exit(path: str, overrides: list[str], finished_ok: bool = False) -> float:
+    try:
+        return resume(path, overrides, finished_ok)
+    except (CheckpointError, ConfigError, OmegaConfBaseException) as err:
+        sys.exit(f"error: {err}")
 
 
 def _run(trainer: DDPGTrainer, run_dir: Path) -> float:
@@ -138,16 +182,13 @@ def _discard_fresh_run_dir(run_dir: Path) -> None:
 def main() -> None:
     """Console entry point (``ddpg-train``)."""
     argv = sys.argv[1:]
-    resume_args = [a for a in argv if a.startswith("resume=")]
+    resume_args = [a for a in argv if a.startswith("resume=") and a != "resume=auto"]
     if resume_args:
-        try:
-            resume(resume_args[-1].split("=", 1)[1], [a for a in argv if a not in resume_args])
-        except (CheckpointError, ConfigError, OmegaConfBaseException) as err:
-            sys.exit(f"error: {err}")
+        _resume_or_exit(resume_args[-1].split("=", 1)[1], [a for a in argv if a not in resume_args])
         return
     check_task_argument(argv)
     for arg in argv:  # Hydra writes into an explicit run directory before the config is even checked
-        if arg.startswith(("hydra.run.dir=", "run_dir=")):
+        if arg.startswith(("hydra.run.dir=", "run_dir=")) and "resume=auto" not in argv:
             try:
                 _refuse_existing_run(Path(arg.split("=", 1)[1]))
             except ConfigError as err:

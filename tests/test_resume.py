@@ -128,3 +128,17 @@ def test_checkpoint_files_are_renamed_into_place(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames_000000005.pt", "latest.pt"]
     assert os.path.samefile(tmp_path / "latest.pt", tmp_path / "frames_000000005.pt")
     assert torch.load(tmp_path / "latest.pt", weights_only=True)["counters"]["frames"] == 5
+
+
+def test_resume_auto_continues_a_relaunched_job_and_skips_a_finished_one(tmp_path):
+    run_dir = tmp_path / "run"
+    args = [*ARGS, "resume=auto", f"hydra.run.dir={run_dir}"]
+    first = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    again = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
+    assert again.returncode == 0 and "nothing to do" in again.stdout
+    other = run_module("ddpg_trl.train", *args, "total_frames=1200", "exploration.sigma=0.3", cwd=tmp_path)
+    assert other.returncode != 0 and "exploration.sigma differs" in other.stderr
+    longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
+    assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
+    assert read_metrics(run_dir)[-1]["frames"] == 1200

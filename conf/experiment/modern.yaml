@@ -1,11 +1,13 @@
 # @package _global_
-# The setting of CleanRL, SB3 and TorchRL's DDPG example: 256-256 networks, no batch norm, batch 256,
-# tau 0.005, learning rate 3e-4 for both networks, no weight decay, Gaussian exploration noise 0.1.
+# The setting of CleanRL, SB3 and TorchRL's DDPG example: 256-256 networks, no batch norm, the action
+# concatenated to the critic's input, batch 256, tau 0.005, learning rate 3e-4 for both networks, no
+# weight decay, Gaussian exploration noise 0.1.
 defaults:
   - override /exploration: gaussian
 network:
   hidden_sizes: [256, 256]
   batch_norm: false
+  critic_action_layer: 0
 buffer:
   batch_size: 256
 target_update:
