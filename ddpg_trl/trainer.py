@@ -23,6 +23,10 @@ from ddpg_trl.replay_journal import ReplayJournal
 from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
 
 
+# The signal a job system sends before preempting a job (submitit's default; SLURM's --signal=USR2@90).
+PREEMPT_SIGNAL = signal.SIGUSR2
+
+
 class TrainingInterrupted(RuntimeError):
     """SIGINT or SIGTERM arrived; the trainer finished its step and wrote a checkpoint."""
 
@@ -143,7 +147,11 @@ class DDPGTrainer:
                     next_ckpt = self._after(self.checkpoint_every)
                 bar.update(frames)
                 if self._stop_signal is not None:
-                    raise TrainingInterrupted(self._stop_signal, self.frames, self.save())
+                    checkpoint = self.save()
+                    if self._stop_signal == PREEMPT_SIGNAL:  # hand over to the job system, which requeues
+                        print(f"preempted at frame {self.frames}; saved {checkpoint}", flush=True)
+                        previous_handlers[PREEMPT_SIGNAL](self._stop_signal, None)
+                    raise TrainingInterrupted(self._stop_signal, self.frames, checkpoint)
             if self.frames != self._last_eval_frames:
                 result = self.evaluate()
             self.save()
@@ -260,12 +268,16 @@ class DDPGTrainer:
         return (self.frames // every + 1) * every
 
     def _catch_signals(self) -> dict:
-        """Turn SIGINT/SIGTERM into a clean stop at the end of the current step (main thread only)."""
+        """Turn SIGINT/SIGTERM, and the preemption signal when a job system handles it, into a clean stop
+        at the end of the current step (main thread only)."""
         def stop(signum, frame):
             self._stop_signal = signum
 
+        signums = [signal.SIGINT, signal.SIGTERM]
+        if callable(signal.getsignal(PREEMPT_SIGNAL)):  # e.g. submitit's checkpoint-and-requeue handler
+            signums.append(PREEMPT_SIGNAL)
         previous = {}
-        for signum in (signal.SIGINT, signal.SIGTERM):
+        for signum in signums:
             try:
                 previous[signum] = signal.signal(signum, stop)
             except ValueError:  # not the main thread: leave signals to whoever owns it

@@ -142,3 +142,31 @@ def test_resume_auto_continues_a_relaunched_job_and_skips_a_finished_one(tmp_pat
     longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
     assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
     assert read_metrics(run_dir)[-1]["frames"] == 1200
+
+
+def _submitit_task_pid(folder: Path) -> int | None:
+    """The process running the submitit job whose files are under ``folder``."""
+    for proc in Path("/proc").iterdir():
+        try:
+            cmdline = (proc / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if "submitit.core._submit" in cmdline and str(folder) in cmdline:
+            return int(proc.name)
+    return None
+
+
+def test_a_preempted_submitit_job_requeues_and_resumes_by_itself(tmp_path, uninterrupted):
+    sweep = tmp_path / "sweep"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "ddpg_trl.train", "-m", "hydra/launcher=submitit_local", *ARGS,
+                             "resume=auto", f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=job"],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run_dir = sweep / "job"
+    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
+    os.kill(_submitit_task_pid(sweep / ".submitit"), signal.SIGUSR2)  # what SLURM sends before preempting
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    logs = "".join(p.read_text() for p in (sweep / ".submitit").rglob("*_log.out"))
+    assert "preempted at frame" in logs and "resuming" in logs
+    assert _comparable(run_dir) == uninterrupted
