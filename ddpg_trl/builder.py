@@ -91,7 +91,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     policy = TensorDictSequential(actor, exploration)
 
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
-    target_update = instantiate(cfg.target_update)(loss_module=loss)
+    target_update = instantiate(cfg.target_update)(loss_module=loss) if cfg.target_update else None
     decay_all = cfg.optim.decay_biases_and_norms
     actor_optimizer = instantiate(cfg.optim.actor)(params=parameter_groups(actor, decay_all))
     critic_optimizer = instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all))

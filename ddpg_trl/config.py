@@ -40,6 +40,8 @@ class TrainConfig:
     """Top-level keys of a training run: the documented, stable command-line surface."""
 
     task_name: Optional[str] = None  # set by the task file; None means no task was chosen
+    preset: str = "paper"  # set by the experiment file: the name reports group runs by
+    ablation: str = "none"  # set by an ablation file (+ablation=NAME)
     seed: int = 0
     total_frames: int = 1_000_000  # environment steps collected in the whole run
     init_random_frames: int = 5_000  # uniform random actions before the policy acts and learning starts

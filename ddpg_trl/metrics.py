@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import torch
 from torchrl.record.loggers import Logger
 
 
@@ -28,6 +29,7 @@ class MetricsWriter:
 
     def __init__(self, run_dir: str | Path, logger: Logger | None = None) -> None:
         self.path = Path(run_dir) / "metrics.jsonl"
+        self.calibration_path = Path(run_dir) / "q_calibration.jsonl"
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.logger = logger
         self._file = self.path.open("a", buffering=1)
@@ -40,16 +42,26 @@ class MetricsWriter:
                 if math.isfinite(value):
                     self.logger.log_scalar(name, value, step=int(frames))
 
+    def log_calibration(self, q: torch.Tensor, observed: torch.Tensor, frames: int, points: int = 1000) -> None:
+        """Append one evaluation's (Q estimate, observed discounted return) pairs to ``q_calibration.jsonl``,
+        thinned evenly to at most ``points`` pairs."""
+        keep = torch.linspace(0, len(q) - 1, min(points, len(q))).long()
+        row = {"frames": int(frames), "q": [round(v, 4) for v in q[keep].tolist()],
+               "return": [round(v, 4) for v in observed[keep].tolist()]}
+        with self.calibration_path.open("a") as file:
+            file.write(json.dumps(row) + "\n")
+
     def close(self) -> None:
         self._file.close()
 
 
-def truncate_metrics(run_dir: str | Path, frames: int) -> int:
-    """Drop the rows logged after ``frames`` (by a run killed after its last checkpoint); return how many.
+def truncate_metrics(run_dir: str | Path, frames: int, name: str = "metrics.jsonl") -> int:
+    """Drop the rows of ``name`` logged after ``frames`` (by a run killed after its last checkpoint);
+    return how many.
 
     The file is rewritten under a temporary name and renamed, so a kill here loses nothing.
     """
-    path = Path(run_dir) / "metrics.jsonl"
+    path = Path(run_dir) / name
     if not path.is_file():
         return 0
     lines = [line for line in path.read_text().splitlines() if line.strip()]

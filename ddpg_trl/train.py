@@ -45,6 +45,7 @@ def _main(cfg: DictConfig) -> float:
         sys.exit(f"error: {err}")
     if cfg.resume == "auto" and any((run_dir / name).exists() for name in RUN_FILES):
         truncate_metrics(run_dir, -1)
+        truncate_metrics(run_dir, -1, "q_calibration.jsonl")
         shutil.rmtree(run_dir / "replay", ignore_errors=True)
         print(f"restarting {run_dir}: it stopped before its first checkpoint")
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -86,6 +87,7 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False) -> float:
         raise ConfigError(f"the run already has {frames} frames; pass total_frames=N with N > {frames} "
                           "to train it further")
     dropped = truncate_metrics(run_dir, frames)
+    truncate_metrics(run_dir, frames, "q_calibration.jsonl")
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     trainer = build_trainer(cfg)
     try:

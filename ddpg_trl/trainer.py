@@ -16,7 +16,7 @@ from torch import nn
 from tqdm import tqdm
 
 from ddpg_trl.checkpoint import save_checkpoint
-from ddpg_trl.evaluation import evaluate_policy
+from ddpg_trl.evaluation import q_calibration, run_test_episodes
 from ddpg_trl.loss import module_mode
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.replay_journal import ReplayJournal
@@ -53,7 +53,8 @@ class DDPGTrainer:
         critic: the action-value network Q(s, a).
         exploration: the noise module after the actor (must have ``step(frames)``).
         loss: a ``DDPGLoss`` over ``actor`` and ``critic``.
-        target_update: a TorchRL target updater (``SoftUpdate``) over ``loss``.
+        target_update: a TorchRL target updater (``SoftUpdate``) over ``loss``, or ``None`` when the loss
+            has no target networks.
         actor_optimizer: optimiser of the actor's parameters.
         critic_optimizer: optimiser of the critic's parameters.
         eval_env: environment for test episodes.
@@ -68,6 +69,7 @@ class DDPGTrainer:
         utd_ratio: gradient updates per collected frame (1.0: one update per environment step, paper).
         log_every: frames between logged loss averages.
         progress: show a tqdm progress bar.
+        gamma: discount of the observed returns that the critic's estimates are compared with.
 
     Example:
         >>> trainer = build_trainer(cfg)  # see ddpg_trl.builder   # doctest: +SKIP
@@ -78,7 +80,7 @@ class DDPGTrainer:
                  loss, target_update, actor_optimizer, critic_optimizer, eval_env, metrics: MetricsWriter,
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
-                 log_every: int = 1000, progress: bool = True) -> None:
+                 log_every: int = 1000, progress: bool = True, gamma: float = 0.99) -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update
@@ -88,7 +90,7 @@ class DDPGTrainer:
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
-        self.progress = progress
+        self.progress, self.gamma = progress, gamma
         self.journal = ReplayJournal(self.run_dir / "replay")
         self.frames = self.updates = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames = float("nan"), None
@@ -181,15 +183,22 @@ class DDPGTrainer:
         (out["loss_value"] + out["loss_actor"]).backward()
         self.critic_optimizer.step()
         self.actor_optimizer.step()
-        self.target_update.step()
+        if self.target_update is not None:  # None: no target networks (an ablation)
+            self.target_update.step()
         self.updates += 1
         return {**values, "train/q_mean": out["pred_value"].mean().item()}
 
     def evaluate(self) -> dict[str, float]:
-        """Run the test episodes now and log ``eval/return_mean`` and ``eval/return_std``."""
-        returns = evaluate_policy(self.eval_env, self.actor, self.eval_episodes)
-        result = {"eval/return_mean": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
+        """Run the test episodes now; log ``eval/return_mean``, ``eval/return_std`` and the critic's
+        calibration (``eval/q_mean`` beside ``eval/observed_return_mean``, and the per-step pairs in
+        ``q_calibration.jsonl``)."""
+        rollouts = run_test_episodes(self.eval_env, self.actor, self.eval_episodes)
+        returns = [r["next", "reward"].sum().item() for r in rollouts]
+        q, observed = q_calibration(rollouts, self.critic, self.gamma)
+        result = {"eval/return_mean": float(np.mean(returns)), "eval/return_std": float(np.std(returns)),
+                  "eval/q_mean": q.mean().item(), "eval/observed_return_mean": observed.mean().item()}
         self.metrics.log(result, self.frames)
+        self.metrics.log_calibration(q, observed, self.frames)
         self.last_eval_return = result["eval/return_mean"]
         self._last_eval_frames = self.frames
         return result

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from ddpg_trl.loss import module_mode
-from tests.conftest import build, fill
+from tests.conftest import build, compose_config, fill
 
 
 def _buffers(params):
@@ -107,3 +107,32 @@ def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
     assert all(g["weight_decay"] == 0.0 for g in trainer.actor_optimizer.param_groups)
     everything = build(tmp_path / "all", "optim.decay_biases_and_norms=true").critic_optimizer.param_groups
     assert len(everything) == 1 and everything[0]["weight_decay"] == 1e-2
+
+
+def test_no_target_net_ablation_bootstraps_from_the_online_networks(tmp_path):
+    # Without batch norm, so the loss's own train-mode passes cannot shift what the target pass sees.
+    trainer = build(tmp_path, "+ablation=no_target_net_no_batch_norm")
+    assert trainer.target_update is None
+    batch = fill(trainer)
+    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    for _ in range(3):  # the online networks move; the targets must move with them
+        trainer.update(batch.clone())
+    with torch.no_grad(), module_mode(False, actor, critic):
+        q_next = critic(actor(batch["next"].clone()))["state_action_value"]
+    with module_mode(True, actor, critic):
+        target = loss(batch.clone())["target_value"]
+    not_done = (~batch["next", "terminated"]).float()
+    expected = batch["next", "reward"] + 0.99 * not_done * q_next
+    assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
+
+
+@pytest.mark.parametrize("ablation, batch_norm, targets", [("no_batch_norm", False, True),
+                                                           ("no_target_net", True, False),
+                                                           ("no_target_net_no_batch_norm", False, False)])
+def test_ablations_compose_with_the_paper_preset(ablation, batch_norm, targets):
+    cfg = compose_config(["+task=cartpole_swingup", f"+ablation={ablation}"])
+    assert cfg.ablation == ablation and cfg.preset == "paper"
+    assert cfg.network.batch_norm is batch_norm
+    assert cfg.loss.delay_actor is targets and cfg.loss.delay_value is targets
+    assert (cfg.target_update is not None) is targets
+    assert cfg.target_update is None or cfg.target_update.tau == 0.001  # the preset's other values stay

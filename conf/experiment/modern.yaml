@@ -4,6 +4,7 @@
 # weight decay, Gaussian exploration noise 0.1.
 defaults:
   - override /exploration: gaussian
+preset: modern
 network:
   hidden_sizes: [256, 256]
   batch_norm: false

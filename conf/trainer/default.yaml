@@ -8,3 +8,4 @@ checkpoint_every: ${checkpoint_every}
 utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
 log_every: 1000           # frames between logged loss averages and frames/s
 progress: ${progress}
+gamma: ${loss.gamma}           # discount of the observed returns the critic's estimates are compared with
