@@ -13,6 +13,7 @@ defaults:
   - trainer: default
   - logger: csv
   - experiment: paper
+  - override hydra/launcher: local   # joblib, jobs sized to the cores (conf/hydra/launcher/local.yaml)
 
 seed: 0
 total_frames: 1_000_000

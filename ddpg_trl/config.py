@@ -75,8 +75,14 @@ def _wandb_offline() -> bool:
     return not os.environ.get("WANDB_API_KEY")
 
 
-if not OmegaConf.has_resolver("ddpg_trl.wandb_offline"):
-    OmegaConf.register_new_resolver("ddpg_trl.wandb_offline", _wandb_offline)
+def _parallel_jobs(threads: int) -> int:
+    # Jobs of a local sweep that fit the cores this process may use, at `threads` torch threads each.
+    return max(1, len(os.sched_getaffinity(0)) // max(1, int(threads)))
+
+
+for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.parallel_jobs", _parallel_jobs)):
+    if not OmegaConf.has_resolver(_name):
+        OmegaConf.register_new_resolver(_name, _resolver)
 
 
 class ConfigError(ValueError):

@@ -73,9 +73,15 @@ def test_dm_control_task_runs_end_to_end(tmp_path):
     assert all(0 <= r["eval/return_mean"] <= 1000 for r in evals)
 
 
-def test_multirun_sweep_gives_each_run_its_directory(tmp_path):
-    proc = run_module("ddpg_trl.train", "-m", "+task=pendulum", "seed=0,1", *TINY,
+@pytest.mark.parametrize("launcher, banner", [(None, "Joblib.Parallel(n_jobs=2"),  # the default
+                                              ("submitit_local", "Submitit 'local' sweep")])
+def test_multirun_sweep_gives_each_run_its_directory(tmp_path, launcher, banner):
+    choice = [f"hydra/launcher={launcher}"] if launcher else []
+    proc = run_module("ddpg_trl.train", "-m", "+task=pendulum", "seed=0,1", *TINY, *choice,
                       f"hydra.sweep.dir={tmp_path / 'sweep'}", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert banner in proc.stdout + proc.stderr
     runs = sorted(p.parent.name for p in (tmp_path / "sweep").glob("*/metrics.jsonl"))
     assert runs == ["pendulum_seed0_0", "pendulum_seed1_1"]
+    seeds = [json.loads(line)["frames"] for line in (tmp_path / "sweep" / runs[1] / "metrics.jsonl").open()]
+    assert seeds[-1] == 300  # each job ran to the end

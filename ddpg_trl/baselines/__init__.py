@@ -1,0 +1,109 @@
+"""Reference scores for the evaluation protocol: the uniform-random policy (normalised score 0).
+
+The measured returns ship with the package in ``random_returns.json`` (produced by
+``python -m ddpg_trl.baselines.random --all``, see ``docs/baselines.md``). This module only reads that
+file, so importing it pulls in neither torch nor a simulator.
+
+A normalised score puts the random policy at 0 and a reference planner at 1::
+
+    score = (return - random) / (planner - random)
+
+No planner returns exist yet, so :func:`normalised_score` returns ``None`` unless one is passed, and
+reports show raw returns with :func:`random_margin` (``return - random``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import lru_cache
+from importlib import resources
+from typing import Any
+
+RANDOM_RETURNS_FILE = "random_returns.json"  # next to this module, shipped as package data
+
+
+@lru_cache(maxsize=1)
+def random_baseline() -> dict[str, Any]:
+    """The whole shipped baseline document: ``command``, ``date``, ``episodes``, ``seed``, ``tasks``.
+
+    Example:
+        >>> random_baseline()["tasks"]["pendulum"]["episodes"]  # doctest: +SKIP
+        10
+    """
+    # importlib.resources finds the file in a source checkout, an editable install and a built wheel alike.
+    text = resources.files(__name__).joinpath(RANDOM_RETURNS_FILE).read_text(encoding="utf-8")
+    return json.loads(text)
+
+
+def random_returns() -> dict[str, float]:
+    """Mean undiscounted episode return of the uniform-random policy, per task.
+
+    Returns:
+        ``{task_name: return_mean}`` for every task measured in the shipped ``random_returns.json``.
+
+    Example:
+        >>> returns = random_returns()
+        >>> sorted(returns)[:2]
+        ['ball_in_cup_catch', 'cartpole_balance']
+    """
+    return {task: float(entry["return_mean"]) for task, entry in random_baseline()["tasks"].items()}
+
+
+def _random_mean(task: str) -> float:
+    returns = random_returns()
+    if task not in returns:
+        raise KeyError(f"no random baseline for task {task!r}; measured tasks: {', '.join(sorted(returns))}")
+    return returns[task]
+
+
+def random_margin(task: str, value: float) -> float:
+    """How far a return lies above the random policy's: ``value - random``.
+
+    Args:
+        task: a task name, as in ``+task=NAME``.
+        value: an episode return (e.g. an evaluation's ``return_mean``) on that task.
+
+    Raises:
+        KeyError: the task has no measured random baseline.
+
+    Example:
+        >>> round(random_margin("pendulum", random_returns()["pendulum"] + 100.0), 6)
+        100.0
+    """
+    return float(value) - _random_mean(task)
+
+
+def normalised_score(task: str, value: float, planner: float | None = None) -> float | None:
+    """The return on a scale where the random policy scores 0 and the planner 1.
+
+    Args:
+        task: a task name, as in ``+task=NAME``.
+        value: an episode return on that task.
+        planner: the reference planner's return on that task; ``None`` (no planner data) gives ``None``.
+
+    Returns:
+        ``(value - random) / (planner - random)``, or ``None`` when ``planner`` is ``None``.
+
+    Raises:
+        KeyError: the task has no measured random baseline.
+        ValueError: ``planner`` equals the random return, so the scale is undefined.
+
+    Example:
+        >>> r = random_returns()["cartpole_swingup"]
+        >>> round(normalised_score("cartpole_swingup", r + 50.0, planner=r + 100.0), 6)
+        0.5
+        >>> normalised_score("cartpole_swingup", 800.0) is None
+        True
+    """
+    random = _random_mean(task)
+    if planner is None:
+        return None
+    span = float(planner) - random
+    if span == 0 or not math.isfinite(span):
+        raise ValueError(f"planner return {planner!r} for task {task!r} gives no scale against the random "
+                         f"return {random!r}")
+    return (float(value) - random) / span
+
+
+__all__ = ["RANDOM_RETURNS_FILE", "normalised_score", "random_baseline", "random_margin", "random_returns"]
