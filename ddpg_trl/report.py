@@ -1,0 +1,578 @@
+"""Summarise a sweep: ``python -m ddpg_trl.report SWEEP_DIR [--out FILE]``.
+
+Finds every run under ``SWEEP_DIR`` (a directory holding ``metrics.jsonl``, at any depth), groups the runs
+by task and setting (preset / observations / ablation), and writes a Markdown report: a table in the
+format of the paper's Table 1, learning curves, Q-estimate-vs-return densities (the paper's Figure 3) and,
+when the sweep holds ablation runs, an ablation comparison. The report goes to ``SWEEP_DIR/report.md``
+(or ``FILE``) and its PNG figures to a folder beside it named after it without ``.md``
+(``SWEEP_DIR/report/``). The report's path is printed. See ``docs/report.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import re
+import sys
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml  # PyYAML comes with omegaconf; config.yaml is plain, resolved YAML
+
+from ddpg_trl.metrics import read_metrics
+
+RESAMPLES = 10_000  # bootstrap resamples of the seeds, for the table and the curve bands
+LEVEL = 0.95
+RNG_SEED = 0  # a fixed bootstrap RNG, so the same runs always give the same report
+NO_ABLATION = "none"
+NORMALISED_NOTE = ("Normalised scores (random = 0, planner = 1) need planner returns, which do not exist yet, "
+                   "so the table shows raw returns and the margin over the random policy.")
+SCORES_NOTE = ("A run's final score is its last `eval/return_mean`. R_av is the mean of the final scores over the "
+               "seeds of a row, R_best the best seed's. The 95% CI is a percentile bootstrap of R_av: the seeds "
+               f"resampled with replacement {RESAMPLES:,} times (fixed RNG seed {RNG_SEED}); with one seed it is "
+               "the value itself. \"random\" is the uniform-random policy's mean return (`ddpg_trl.baselines`); "
+               "n/a where the task has no measured baseline. \"frames\" are the frames of the final evaluations.")
+CURVES_NOTE = ("Eval return against frames: the mean over seeds with a 95% percentile-bootstrap band over seeds "
+               f"({RESAMPLES:,} resamples at each evaluation).")
+CALIBRATION_NOTE = ("As the paper's Figure 3: the critic's Q(s_t, a_t) against the discounted return observed "
+                    "from s_t (gamma = `loss.gamma`), for the steps of each run's last evaluation in "
+                    "`q_calibration.jsonl`, pooled over seeds. Points on the dashed y = x line are estimated "
+                    "exactly.")
+ABLATIONS_NOTE = ("Final scores of each ablation beside the full method (\"none\") of the same preset and "
+                  "observations; \"vs none\" is R_av minus that row's R_av.")
+
+
+class ReportError(Exception):
+    """Input the report cannot be made from (no such directory, no runs); one line for the user."""
+
+
+@dataclass
+class Run:
+    """One training run, as the report sees it.
+
+    Attributes:
+        path: the run directory.
+        name: its path relative to the sweep directory (how the report names it).
+        task: ``task_name`` of its config.
+        preset, obs, ablation: what its setting is made of (defaults "paper", "state", "none").
+        seed: its ``seed``.
+        gamma: ``loss.gamma``, the discount of the observed returns in ``q_calibration.jsonl``.
+        frames: the frames of its evaluations, in order.
+        returns: ``eval/return_mean`` of those evaluations.
+        calibration: the (Q estimates, observed discounted returns) of its last evaluation, or ``None``
+            when the run has no ``q_calibration.jsonl``.
+    """
+
+    path: Path
+    name: str
+    task: str
+    preset: str
+    obs: str
+    ablation: str
+    seed: int
+    gamma: float
+    frames: list[int]
+    returns: list[float]
+    calibration: tuple[list[float], list[float]] | None
+
+    @property
+    def setting(self) -> str:
+        """``preset / obs`` with ``/ ablation`` appended unless it is "none", e.g. "paper / state"."""
+        parts = [self.preset, self.obs] + ([self.ablation] if self.ablation != NO_ABLATION else [])
+        return " / ".join(parts)
+
+    @property
+    def final(self) -> float:
+        """The final score: the last evaluation's ``eval/return_mean``."""
+        return self.returns[-1]
+
+
+# ---------------------------------------------------------------------------------------------- loading
+
+
+def load_runs(sweep_dir: str | Path, skipped: list[str] | None = None) -> list[Run]:
+    """Read every run under ``sweep_dir`` (each directory holding a ``metrics.jsonl``, at any depth).
+
+    Args:
+        sweep_dir: the sweep directory (``hydra.sweep.dir``), or any directory above runs.
+        skipped: if given, gets one ``"path: reason"`` line per run directory that could not be read
+            (no ``config.yaml``, no evaluation yet, unreadable JSON).
+
+    Returns:
+        The runs, sorted by task, setting (ablation "none" first), seed and path.
+
+    Raises:
+        ReportError: ``sweep_dir`` is not a directory, or holds no readable run.
+
+    Example:
+        >>> runs = load_runs("multirun/2026-12-13_10-00-00")                         # doctest: +SKIP
+        >>> [(r.task, r.setting, r.seed, r.final) for r in runs][:1]                 # doctest: +SKIP
+        [('pendulum', 'paper / state', 0, -1050.3)]
+    """
+    root = Path(sweep_dir)
+    if not root.is_dir():
+        raise ReportError(f"no directory {str(root)!r}")
+    runs = []
+    for metrics in sorted(root.rglob("metrics.jsonl")):
+        try:
+            runs.append(_load_run(metrics.parent, _relative(metrics.parent, root)))
+        except ReportError as err:
+            if skipped is not None:
+                skipped.append(f"{_relative(metrics.parent, root)}: {err}")
+    if not runs:
+        raise ReportError(f"no runs under {str(root)!r}: no directory there holds a readable metrics.jsonl "
+                          "with an evaluation (make a sweep with python -m ddpg_trl.train -m ...)")
+    return sorted(runs, key=lambda r: (r.task, _setting_key(r), r.seed, str(r.path)))
+
+
+def _load_run(run_dir: Path, name: str) -> Run:
+    cfg = _read_config(run_dir / "config.yaml")
+    try:
+        evals = [row for row in read_metrics(run_dir) if "eval/return_mean" in row]
+    except (ValueError, OSError) as err:  # a run killed mid-write can leave a broken last line
+        raise ReportError(f"unreadable metrics.jsonl: {err}") from err
+    if not evals:
+        raise ReportError("no evaluation in metrics.jsonl yet")
+    try:
+        return Run(path=run_dir, name=name, task=str(cfg["task_name"]), preset=str(cfg.get("preset", "paper")),
+                   obs=str(cfg.get("obs", "state")), ablation=str(cfg.get("ablation", NO_ABLATION)),
+                   seed=int(cfg.get("seed", 0)), gamma=float((cfg.get("loss") or {}).get("gamma", "nan")),
+                   frames=[int(r["frames"]) for r in evals],
+                   returns=[float(r["eval/return_mean"]) for r in evals],
+                   calibration=_last_calibration(run_dir / "q_calibration.jsonl"))
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise ReportError(f"config.yaml or metrics.jsonl lacks a usable {err}") from err
+
+
+def _read_config(path: Path) -> dict:
+    """The run's resolved ``config.yaml`` (plain YAML: the training command resolved it)."""
+    if not path.is_file():
+        raise ReportError("no config.yaml")
+    try:
+        cfg = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, OSError) as err:
+        raise ReportError(f"unreadable config.yaml: {err}") from err
+    if not isinstance(cfg, dict) or "task_name" not in cfg:
+        raise ReportError("config.yaml has no task_name")
+    return cfg
+
+
+def _last_calibration(path: Path) -> tuple[list[float], list[float]] | None:
+    """The pairs of the last complete line of ``q_calibration.jsonl``; ``None`` for runs without one."""
+    if not path.is_file():
+        return None
+    for line in reversed(path.read_text().splitlines()):
+        try:
+            row = json.loads(line)
+            return [float(v) for v in row["q"]], [float(v) for v in row["return"]]
+        except (ValueError, KeyError, TypeError):
+            continue  # blank or half-written line
+    return None
+
+
+def _setting_key(run: Run) -> tuple:
+    return run.preset, run.obs, run.ablation != NO_ABLATION, run.ablation
+
+
+def _relative(path: Path, root: Path) -> str:
+    return path.relative_to(root).as_posix() if path != root else "."
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+
+
+def bootstrap_ci(values: Sequence[float], resamples: int = RESAMPLES, level: float = LEVEL,
+                 seed: int = RNG_SEED) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of the mean of ``values``.
+
+    ``values`` (one per seed) are resampled with replacement ``resamples`` times with a generator seeded
+    by ``seed``, so the same values always give the same interval.
+
+    Args:
+        values: the sample, e.g. each seed's final score.
+        resamples: number of bootstrap resamples.
+        level: coverage of the interval.
+        seed: seed of the resampling RNG.
+
+    Returns:
+        ``(low, high)``; both equal the value when there is a single one.
+
+    Example:
+        >>> low, high = bootstrap_ci([1.0, 2.0, 3.0, 4.0])
+        >>> low <= 2.5 <= high
+        True
+        >>> bootstrap_ci([7.0])
+        (7.0, 7.0)
+    """
+    sample = np.asarray(values, dtype=float)
+    if sample.size == 0:
+        raise ValueError("bootstrap_ci needs at least one value")
+    if sample.size == 1:
+        return float(sample[0]), float(sample[0])
+    rng = np.random.default_rng(seed)
+    means = sample[rng.integers(0, sample.size, size=(resamples, sample.size))].mean(axis=1)
+    tail = 100 * (1 - level) / 2
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def summarise(runs: Iterable[Run]) -> list[dict]:
+    """One row per (task, setting), in the format of the paper's Table 1.
+
+    Args:
+        runs: the runs, e.g. from :func:`load_runs`.
+
+    Returns:
+        Dicts with ``task``, ``setting``, ``preset``, ``obs``, ``ablation``, ``n`` (runs), ``frames`` (the
+        final evaluations' frames, as ``(min, max)``), ``r_av`` (mean final score), ``ci`` (its bootstrap
+        95% interval), ``r_best`` (best final score), ``random`` and ``margin`` (``r_av - random``; ``None``
+        when there is no random baseline for the task).
+
+    Example:
+        >>> rows = summarise(load_runs("multirun/2026-12-13_10-00-00"))              # doctest: +SKIP
+        >>> rows[0]["task"], rows[0]["setting"], rows[0]["n"]                        # doctest: +SKIP
+        ('pendulum', 'paper / state', 2)
+    """
+    baseline = random_baseline()
+    rows = []
+    for (task, _), group in _groups(runs, lambda r: (r.task, _setting_key(r))).items():
+        finals = [r.final for r in group]
+        r_av = float(np.mean(finals))
+        rand = baseline.get(task)
+        rows.append({"task": task, "setting": group[0].setting, "preset": group[0].preset,
+                     "obs": group[0].obs, "ablation": group[0].ablation, "n": len(group),
+                     "frames": (min(r.frames[-1] for r in group), max(r.frames[-1] for r in group)),
+                     "r_av": r_av, "ci": bootstrap_ci(finals), "r_best": max(finals), "random": rand,
+                     "margin": None if rand is None else r_av - rand})
+    return rows
+
+
+def random_baseline() -> dict[str, float]:
+    """The random policy's mean return per task, from ``ddpg_trl.baselines``; ``{}`` if it is unavailable.
+
+    The baseline module and its shipped measurements may be missing (older checkouts), and the report
+    then shows "n/a" for the margin rather than failing.
+
+    Example:
+        >>> random_baseline().get("pendulum")                                        # doctest: +SKIP
+        -1234.5
+    """
+    api = _baseline_module()
+    try:
+        return dict(api.random_returns()) if api is not None else {}
+    except (OSError, ValueError, KeyError):  # no or malformed random_returns.json
+        return {}
+
+
+def _baseline_module():
+    """The module that provides ``random_returns``: ``ddpg_trl.baselines.random`` or its package."""
+    for name in ("ddpg_trl.baselines.random", "ddpg_trl.baselines"):
+        try:
+            module = importlib.import_module(name)
+        except ImportError:
+            continue
+        if hasattr(module, "random_returns"):
+            return module
+    return None
+
+
+def _groups(runs: Iterable[Run], key) -> dict:
+    """Runs grouped by ``key``, groups and their members in input (sorted) order."""
+    groups = defaultdict(list)
+    for run in runs:
+        groups[key(run)].append(run)
+    return dict(groups)
+
+
+def mean_curve(runs: Sequence[Run]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Mean eval return over seeds at each evaluation frame, with its bootstrap 95% band.
+
+    At each frame, the runs that evaluated there are averaged (so a run that stopped early or is still
+    going only counts where it has data).
+
+    Args:
+        runs: the runs of one setting.
+
+    Returns:
+        ``(frames, mean, low, high)`` arrays.
+
+    Example:
+        >>> frames, mean, low, high = mean_curve(load_runs("multirun/x"))            # doctest: +SKIP
+    """
+    by_frame = defaultdict(list)
+    for run in runs:
+        for frames, value in zip(run.frames, run.returns):
+            by_frame[frames].append(value)
+    frames = sorted(by_frame)
+    bands = [bootstrap_ci(by_frame[f]) for f in frames]
+    return (np.array(frames), np.array([np.mean(by_frame[f]) for f in frames]),
+            np.array([b[0] for b in bands]), np.array([b[1] for b in bands]))
+
+
+# ---------------------------------------------------------------------------------------------- figures
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless: no display on cluster nodes or in CI
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # No "Software" stamp: the PNG bytes then depend on the data only.
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    _pyplot().close(fig)
+
+
+def plot_curves(groups: dict[str, list[Run]], path: Path, title: str) -> Path:
+    """Eval return against frames, one line (mean over seeds, 95% bootstrap band) per group.
+
+    Args:
+        groups: ``{label: runs}``, e.g. ``{"paper / state": [...]}``.
+        path: the PNG to write.
+        title: the figure's title.
+
+    Example:
+        >>> plot_curves({"paper / state": runs}, Path("report/curves_pendulum.png"), "pendulum")  # doctest: +SKIP
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    for label, runs in groups.items():
+        frames, mean, low, high = mean_curve(runs)
+        line, = ax.plot(frames, mean, marker="o" if len(frames) < 20 else None, label=f"{label} (n={len(runs)})")
+        ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set(title=title, xlabel="frames", ylabel="eval return (mean over seeds)")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+    return path
+
+
+def plot_calibration(groups: dict[str, list[Run]], path: Path, title: str) -> Path:
+    """Density of (estimated Q, observed discounted return) pairs, one subplot per group, with y = x.
+
+    The pairs are each run's last evaluation in ``q_calibration.jsonl``, pooled over the group's seeds.
+
+    Args:
+        groups: ``{label: runs}``; every run must have ``calibration``.
+        path: the PNG to write.
+        title: the figure's title.
+
+    Example:
+        >>> plot_calibration({"paper / state": runs}, Path("report/q_pendulum.png"), "pendulum")  # doctest: +SKIP
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.6 * len(groups), 4.2), squeeze=False,
+                             layout="constrained")
+    for ax, (label, runs) in zip(axes[0], groups.items()):
+        q = np.concatenate([r.calibration[0] for r in runs])
+        observed = np.concatenate([r.calibration[1] for r in runs])
+        finite = np.isfinite(q) & np.isfinite(observed)  # a diverged critic must not blank the plot
+        q, observed = q[finite], observed[finite]
+        low, high = _square_extent(q, observed)
+        cells = ax.hexbin(q, observed, gridsize=40, extent=(low, high, low, high), mincnt=1, bins="log",
+                          cmap="viridis")
+        ax.plot([low, high], [low, high], color="black", linewidth=1, linestyle="--", label="y = x")
+        ax.set(title=f"{label} (n={len(runs)})", xlabel="estimated Q", ylabel="observed discounted return",
+               xlim=(low, high), ylim=(low, high), aspect="equal")
+        ax.legend(loc="upper left", fontsize="small")
+        fig.colorbar(cells, ax=ax, label="pairs (log scale)", shrink=0.8)
+    fig.suptitle(title)
+    _save(fig, path)
+    return path
+
+
+def _square_extent(*arrays: np.ndarray) -> tuple[float, float]:
+    """One range for both axes, so that y = x is the diagonal; padded so it is never empty."""
+    if not all(a.size for a in arrays):
+        return -1.0, 1.0
+    low = float(min(a.min() for a in arrays))
+    high = float(max(a.max() for a in arrays))
+    pad = max(0.05 * (high - low), 1e-3)
+    return low - pad, high + pad
+
+
+# ---------------------------------------------------------------------------------------------- markdown
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def _fmt_frames(frames: tuple[int, int]) -> str:
+    return str(frames[0]) if frames[0] == frames[1] else f"{frames[0]}-{frames[1]}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def _score_table(rows: list[dict]) -> str:
+    header = ["task", "setting", "seeds (n)", "frames", "R_av", "95% CI", "R_best", "random", "R_av - random"]
+    return _table(header, [[r["task"], r["setting"], str(r["n"]), _fmt_frames(r["frames"]), _fmt(r["r_av"]),
+                            f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", _fmt(r["r_best"]), _fmt(r["random"]),
+                            _fmt(r["margin"])] for r in rows])
+
+
+def _section_scores(rows: list[dict]) -> str:
+    return "\n\n".join([
+        "## Final scores",
+        _score_table(rows),
+        NORMALISED_NOTE,
+        SCORES_NOTE,
+    ])
+
+
+def _section_curves(runs: list[Run], figures: Path, report: Path) -> str:
+    parts = ["## Learning curves", CURVES_NOTE]
+    for task, task_runs in _groups(runs, lambda r: r.task).items():
+        settings = _groups(task_runs, lambda r: r.setting)
+        png = plot_curves(settings, figures / f"curves_{_slug(task)}.png", f"{task}: eval return")
+        parts += [f"### {task}", _image(png, report, f"{task} learning curves")]
+    return "\n\n".join(parts)
+
+
+def _section_calibration(runs: list[Run], figures: Path, report: Path) -> str:
+    parts = ["## Q estimates against observed returns", CALIBRATION_NOTE]
+    for task, task_runs in _groups(runs, lambda r: r.task).items():
+        parts.append(f"### {task}")
+        with_data = [r for r in task_runs if r.calibration and r.calibration[0]]
+        missing = [r for r in task_runs if not (r.calibration and r.calibration[0])]
+        if with_data:
+            gammas = ", ".join(sorted({f"{r.gamma:g}" for r in with_data}))
+            png = plot_calibration(_groups(with_data, lambda r: r.setting),
+                                   figures / f"q_vs_return_{_slug(task)}.png",
+                                   f"{task}: Q estimate vs observed return (gamma {gammas})")
+            parts.append(_image(png, report, f"{task} Q against observed return"))
+        if missing:
+            names = ", ".join(f"`{r.name}`" for r in missing)
+            parts.append(f"No Q-calibration data (no `q_calibration.jsonl`, written by newer runs) for: {names}; "
+                         + ("those runs are left out of the plot." if with_data else "no plot for this task."))
+    return "\n\n".join(parts)
+
+
+def _section_ablations(runs: list[Run], rows: list[dict], figures: Path, report: Path) -> str:
+    """Per task with ablation runs: their final scores beside "none", and their curves (the paper's Figure 2)."""
+    parts = ["## Ablations", ABLATIONS_NOTE]
+    for task, task_runs in _groups(runs, lambda r: r.task).items():
+        if all(r.ablation == NO_ABLATION for r in task_runs):
+            continue
+        task_rows = [r for r in rows if r["task"] == task]
+        parts += [f"### {task}", _ablation_table(task_rows)]
+        png = plot_curves(_ablation_groups(task_runs), figures / f"ablations_{_slug(task)}.png",
+                          f"{task}: ablations")
+        parts.append(_image(png, report, f"{task} ablation curves"))
+    return "\n\n".join(parts)
+
+
+def _ablation_groups(task_runs: list[Run]) -> dict[str, list[Run]]:
+    """The runs of the presets / observations that have ablations, labelled by ablation when there is
+    one such preset / obs (the usual case), by the whole setting otherwise."""
+    ablated = {(r.preset, r.obs) for r in task_runs if r.ablation != NO_ABLATION}
+    label = (lambda r: r.ablation) if len(ablated) == 1 else (lambda r: r.setting)
+    return _groups([r for r in task_runs if (r.preset, r.obs) in ablated], label)
+
+
+def _ablation_table(task_rows: list[dict]) -> str:
+    full = {(r["preset"], r["obs"]): r["r_av"] for r in task_rows if r["ablation"] == NO_ABLATION}
+    table = []
+    for r in task_rows:
+        reference = full.get((r["preset"], r["obs"]))
+        delta = None if reference is None else r["r_av"] - reference
+        table.append([f"{r['preset']} / {r['obs']}", r["ablation"], str(r["n"]), _fmt(r["r_av"]),
+                      f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", "" if r["ablation"] == NO_ABLATION else _fmt(delta)])
+    return _table(["preset / obs", "ablation", "seeds (n)", "R_av", "95% CI", "vs none"], table)
+
+
+def _section_runs(runs: list[Run], skipped: list[str]) -> str:
+    table = _table(["run", "task", "setting", "seed", "frames", "final score"],
+                   [[f"`{r.name}`", r.task, r.setting, str(r.seed), str(r.frames[-1]),
+                     _fmt(r.final)] for r in runs])
+    parts = ["## Runs", "Run directories relative to the sweep directory.", table]
+    if skipped:
+        parts.append("Skipped run directories:\n\n" + "\n".join(f"- `{line}`" for line in skipped))
+    return "\n\n".join(parts)
+
+
+def _image(png: Path, report: Path, alt: str) -> str:
+    return f"![{alt}]({png.relative_to(report.parent).as_posix()})"
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+# ---------------------------------------------------------------------------------------------- entry
+
+
+def write_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Write the sweep's Markdown report and its PNG figures; return the report's path.
+
+    Args:
+        sweep_dir: the sweep directory (``hydra.sweep.dir``); runs are found below it at any depth.
+        out: the report file; default ``SWEEP_DIR/report.md``. The figures go to the folder beside it
+            named after it without the suffix (``SWEEP_DIR/report/``).
+
+    Raises:
+        ReportError: ``sweep_dir`` is missing or holds no run.
+
+    Example:
+        >>> write_report("multirun/2026-12-13_10-00-00")                             # doctest: +SKIP
+        PosixPath('multirun/2026-12-13_10-00-00/report.md')
+    """
+    sweep_dir = Path(sweep_dir)
+    skipped: list[str] = []
+    runs = load_runs(sweep_dir, skipped)
+    report = Path(out) if out is not None else sweep_dir / "report.md"
+    figures = report.with_suffix("") if report.suffix else report.with_name(report.name + "_figures")
+    rows = summarise(runs)
+    sections = [
+        f"# Sweep report: {sweep_dir.resolve().name}",
+        f"{len(runs)} runs; tasks: {', '.join(sorted({r.task for r in runs}))}.",
+        _section_scores(rows),
+        _section_curves(runs, figures, report),
+        _section_calibration(runs, figures, report),
+    ]
+    if any(r.ablation != NO_ABLATION for r in runs):
+        sections.append(_section_ablations(runs, rows, figures, report))
+    sections.append(_section_runs(runs, skipped))
+    report.parent.mkdir(parents=True, exist_ok=True)
+    report.write_text("\n\n".join(sections) + "\n", encoding="utf-8")
+    return report
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: ``python -m ddpg_trl.report SWEEP_DIR [--out FILE]``.
+
+    Bad input (no such directory, no runs in it, an unwritable ``--out``) ends with one ``error: ...``
+    line and exit status 1.
+
+    Args:
+        argv: the arguments; default ``sys.argv[1:]``.
+
+    Example:
+        >>> main(["multirun/2026-12-13_10-00-00"])                                   # doctest: +SKIP
+        multirun/2026-12-13_10-00-00/report.md
+    """
+    parser = argparse.ArgumentParser(prog="python -m ddpg_trl.report", description=__doc__.splitlines()[0])
+    parser.add_argument("sweep_dir", metavar="SWEEP_DIR", help="a sweep directory (hydra.sweep.dir)")
+    parser.add_argument("--out", metavar="FILE", help="the report file (default SWEEP_DIR/report.md)")
+    args = parser.parse_args(argv)
+    try:
+        print(write_report(args.sweep_dir, args.out))
+    except (ReportError, OSError) as err:
+        sys.exit(f"error: {err}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,166 @@
+"""`python -m ddpg_trl.report SWEEP_DIR` on a real tiny sweep: two seeds of pendulum plus one ablation run."""
+
+import json
+import shutil
+import statistics
+
+import numpy as np
+import pytest
+
+from ddpg_trl.report import bootstrap_ci, load_runs, summarise, write_report
+from tests.conftest import TINY, run_module
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """A sweep made as a user makes one: a seed multirun, then an ablation run added to the same directory."""
+    tmp = tmp_path_factory.mktemp("report")
+    sweep_dir = tmp / "sweep"
+    seeds = run_module("ddpg_trl.train", "-m", "+task=pendulum", "seed=0,1", *TINY, "logger=none",
+                       f"hydra.sweep.dir={sweep_dir}", cwd=tmp)
+    assert seeds.returncode == 0, seeds.stderr[-3000:]
+    ablation = run_module("ddpg_trl.train", "-m", "+task=pendulum", "+ablation=no_batch_norm", "seed=0", *TINY,
+                          "logger=none", f"hydra.sweep.dir={sweep_dir}", "hydra.sweep.subdir=ablation_${hydra.job.num}",
+                          cwd=tmp)
+    assert ablation.returncode == 0, ablation.stderr[-3000:]
+    return sweep_dir
+
+
+@pytest.fixture(scope="module")
+def report(sweep):
+    """The report made by the command line, with the bytes of it and of its figures from a first run."""
+    first = _report_cli(sweep)
+    files = {p: p.read_bytes() for p in [first, *sorted((sweep / "report").glob("*.png"))]}
+    second = _report_cli(sweep)
+    assert second == first
+    return first, files
+
+
+def _report_cli(sweep_dir):
+    proc = run_module("ddpg_trl.report", str(sweep_dir), cwd=sweep_dir.parent)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    path = sweep_dir.parent / proc.stdout.strip().splitlines()[-1]
+    assert path.resolve() == (sweep_dir / "report.md").resolve()
+    return path.resolve()
+
+
+def _final_scores(sweep_dir, ablation):
+    """Each run's last eval/return_mean, read straight from its files."""
+    finals = []
+    for metrics in sorted(sweep_dir.glob("*/metrics.jsonl")):
+        if f"ablation: {ablation}\n" not in (metrics.parent / "config.yaml").read_text():
+            continue
+        rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
+        finals.append([r["eval/return_mean"] for r in rows if "eval/return_mean" in r][-1])
+    return finals
+
+
+def _table_row(text, task, setting):
+    rows = [line for line in text.splitlines() if line.startswith(f"| {task} | {setting} |")]
+    assert len(rows) == 1, text
+    return [cell.strip() for cell in rows[0].strip("|").split("|")]
+
+
+def test_table_has_a_row_per_setting_with_the_runs_scores(sweep, report):
+    text = report[0].read_text()
+    assert "## Final scores" in text
+    for setting, ablation in [("paper / state", "none"), ("paper / state / no_batch_norm", "no_batch_norm")]:
+        _, _, n, frames, r_av, ci, r_best, random, margin = _table_row(text, "pendulum", setting)
+        finals = _final_scores(sweep, ablation)
+        assert int(n) == len(finals) == (2 if ablation == "none" else 1)
+        assert frames == "300"
+        assert abs(float(r_av) - statistics.fmean(finals)) <= 0.05 + 1e-9  # printed with one decimal
+        assert abs(float(r_best) - max(finals)) <= 0.05 + 1e-9
+        low, high = (float(v) for v in ci.strip("[]").split(","))
+        assert low <= float(r_av) <= high
+        if random != "n/a":
+            assert abs(float(margin) - (float(r_av) - float(random))) <= 0.1 + 1e-9
+    assert "planner" in text and "margin over the random policy" in text
+
+
+def test_report_is_byte_identical_when_made_twice(report):
+    _, first_bytes = report
+    assert len(first_bytes) == 4  # report.md and three figures
+    for file, content in first_bytes.items():
+        assert file.read_bytes() == content, file
+
+
+def test_referenced_figures_are_pngs(report):
+    path, _ = report
+    text = path.read_text()
+    images = [line.split("](", 1)[1].rstrip(")") for line in text.splitlines() if line.startswith("![")]
+    assert {i.split("/")[-1] for i in images} == {"curves_pendulum.png", "q_vs_return_pendulum.png",
+                                                   "ablations_pendulum.png"}
+    for image in images:
+        data = (path.parent / image).read_bytes()
+        assert len(data) > 1000 and data.startswith(PNG_MAGIC), image
+    assert all(i.startswith("report/") for i in images)
+
+
+def test_ablation_section_compares_with_the_full_method(report):
+    text = report[0].read_text()
+    section = text.split("## Ablations", 1)[1].split("\n## ", 1)[0]
+    assert "no_batch_norm" in section and "| paper / state | none | 2 |" in section
+    assert "vs none" in section
+
+
+def test_library_functions_agree_with_the_report(sweep, report):
+    runs = load_runs(sweep)
+    assert [(r.setting, r.seed) for r in runs] == [("paper / state", 0), ("paper / state", 1),
+                                                   ("paper / state / no_batch_norm", 0)]
+    assert all(r.calibration and len(r.calibration[0]) == len(r.calibration[1]) > 0 for r in runs)
+    rows = summarise(runs)
+    text = report[0].read_text()
+    for row in rows:
+        assert _table_row(text, row["task"], row["setting"])[4] == f"{row['r_av']:.1f}"
+
+
+def test_old_runs_without_calibration_or_preset_are_reported(sweep, tmp_path):
+    """A run from before presets, ablations and q_calibration.jsonl, and a directory that is not a run."""
+    old = tmp_path / "old" / "pendulum_seed0"
+    old.mkdir(parents=True)
+    shutil.copy(sweep / "pendulum_seed0_0" / "metrics.jsonl", old)
+    config = (sweep / "pendulum_seed0_0" / "config.yaml").read_text().splitlines()
+    (old / "config.yaml").write_text("\n".join(l for l in config if not l.startswith(("preset:", "ablation:"))))
+    (tmp_path / "old" / "stray").mkdir()
+    shutil.copy(sweep / "pendulum_seed1_1" / "metrics.jsonl", tmp_path / "old" / "stray")
+
+    path = write_report(tmp_path / "old", out=tmp_path / "out" / "summary.md")
+    text = path.read_text()
+    assert path == tmp_path / "out" / "summary.md"
+    assert _table_row(text, "pendulum", "paper / state")[2] == "1"
+    assert "No Q-calibration data" in text and "`pendulum_seed0`" in text
+    assert not (tmp_path / "out" / "summary" / "q_vs_return_pendulum.png").exists()
+    assert (tmp_path / "out" / "summary" / "curves_pendulum.png").read_bytes().startswith(PNG_MAGIC)
+    assert "## Ablations" not in text
+    assert "`stray: no config.yaml`" in text
+
+
+@pytest.mark.parametrize("which", ["missing", "empty"])
+def test_bad_sweep_dir_gives_one_error_line(tmp_path, which):
+    target = tmp_path / which
+    if which == "empty":
+        (target / "some_run").mkdir(parents=True)
+    proc = run_module("ddpg_trl.report", str(target), cwd=tmp_path)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and str(target) in lines[0], proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert not (target / "report.md").exists()
+
+
+def test_bootstrap_ci_brackets_the_mean_and_narrows_with_more_seeds():
+    rng = np.random.default_rng(1)
+    widths = []
+    for n in (5, 50, 500):
+        sample = rng.normal(10.0, 2.0, size=n)
+        low, high = bootstrap_ci(sample)
+        assert low < sample.mean() < high
+        widths.append(high - low)
+    assert widths[0] > widths[1] > widths[2]
+    assert bootstrap_ci(sample) == bootstrap_ci(sample)  # fixed RNG seed
+    assert bootstrap_ci([3.5]) == (3.5, 3.5)
+    with pytest.raises(ValueError):
+        bootstrap_ci([])
