@@ -1,14 +1,14 @@
 # @package _global_
-# The setting of CleanRL, SB3 and TorchRL's DDPG example: 256-256 networks, no batch norm, the action
-# concatenated to the critic's input, batch 256, tau 0.005, learning rate 3e-4 for both networks, no
-# weight decay, Gaussian exploration noise 0.1.
+# The setting of CleanRL, SB3 and TorchRL's DDPG example: 256-256 networks, no batch norm, batch 256,
+# tau 0.005, learning rate 3e-4 for both networks, no weight decay, Gaussian exploration noise 0.1.
+# The action still joins the critic at its second layer: feeding it at the input, as those codebases do
+# (network.critic_action_layer=0), scored lower on cartpole_swingup (benchmarks/README.md).
 defaults:
   - override /exploration: gaussian
 preset: modern
 network:
   hidden_sizes: [256, 256]
   batch_norm: false
-  critic_action_layer: 0
 buffer:
   batch_size: 256
 target_update:
