@@ -159,5 +159,6 @@ def make_gym_env(
         >>> env.action_spec.space.high
         tensor([2.])
     """
-    base = GymEnv(env_name, frame_skip=frame_skip, device=device)
+    # rgb_array rendering costs nothing until a video asks for a frame.
+    base = GymEnv(env_name, frame_skip=frame_skip, device=device, render_mode="rgb_array")
     return _bookkeeping(base, max_episode_steps, seed)

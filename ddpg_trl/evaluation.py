@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from tensordict import TensorDictBase
 from torch import nn
@@ -12,8 +14,8 @@ from ddpg_trl.loss import module_mode
 
 
 @torch.no_grad()
-def run_test_episodes(env: EnvBase, actor: nn.Module, episodes: int,
-                      max_steps: int = 100_000) -> list[TensorDictBase]:
+def run_test_episodes(env: EnvBase, actor: nn.Module, episodes: int, max_steps: int = 100_000,
+                      on_step: Callable | None = None) -> list[TensorDictBase]:
     """Run ``episodes`` test episodes with the deterministic policy; return one rollout per episode.
 
     Args:
@@ -21,12 +23,15 @@ def run_test_episodes(env: EnvBase, actor: nn.Module, episodes: int,
         actor: the policy; exploration modules after it are skipped by using the actor alone.
         episodes: number of episodes.
         max_steps: safety cap on steps per episode; episodes normally end at the env's time limit.
+        on_step: called as ``on_step(env, tensordict)`` after every step of the first episode (e.g. to
+            record a video); it must not change the env's state.
 
     Example:
         >>> rollouts = run_test_episodes(eval_env, actor, episodes=5)  # doctest: +SKIP
     """
     with set_exploration_type(ExplorationType.DETERMINISTIC), module_mode(False, actor):
-        return [env.rollout(max_steps, policy=actor, break_when_any_done=True) for _ in range(episodes)]
+        return [env.rollout(max_steps, policy=actor, break_when_any_done=True, callback=on_step if i == 0 else None)
+                for i in range(episodes)]
 
 
 def evaluate_policy(env: EnvBase, actor: nn.Module, episodes: int, max_steps: int = 100_000) -> list[float]:

@@ -10,6 +10,7 @@ from typing import Any
 
 import torch
 from torchrl.record.loggers import Logger
+from torchrl.record.loggers.wandb import WandbLogger
 
 
 class MetricsWriter:
@@ -50,6 +51,13 @@ class MetricsWriter:
                "return": [round(v, 4) for v in observed[keep].tolist()]}
         with self.calibration_path.open("a") as file:
             file.write(json.dumps(row) + "\n")
+
+    def log_video(self, path: Path, frames: int) -> None:
+        """Send a recorded mp4 to the logger: wandb uploads the file; TensorBoard and CSV keep it local."""
+        if isinstance(self.logger, WandbLogger):
+            import wandb
+
+            self.logger.experiment.log({"eval/video": wandb.Video(str(path), format="mp4")}, step=int(frames))
 
     def close(self) -> None:
         self._file.close()

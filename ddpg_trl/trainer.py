@@ -21,6 +21,7 @@ from ddpg_trl.loss import module_mode
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.replay_journal import ReplayJournal
 from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
+from ddpg_trl.video import frame_recorder, write_mp4
 
 
 # The signal a job system sends before preempting a job (submitit's default; SLURM's --signal=USR2@90).
@@ -70,6 +71,9 @@ class DDPGTrainer:
         log_every: frames between logged loss averages.
         progress: show a tqdm progress bar.
         gamma: discount of the observed returns that the critic's estimates are compared with.
+        video_every: record the first test episode of every ``video_every``-th evaluation (the first one
+            included) to ``run_dir/videos/eval_<frames>.mp4`` and the logger; ``0`` records none.
+        video_size: height and width of dm_control video frames.
 
     Example:
         >>> trainer = build_trainer(cfg)  # see ddpg_trl.builder   # doctest: +SKIP
@@ -80,7 +84,8 @@ class DDPGTrainer:
                  loss, target_update, actor_optimizer, critic_optimizer, eval_env, metrics: MetricsWriter,
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
-                 log_every: int = 1000, progress: bool = True, gamma: float = 0.99) -> None:
+                 log_every: int = 1000, progress: bool = True, gamma: float = 0.99, video_every: int = 0,
+                 video_size: int = 128) -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update
@@ -91,6 +96,8 @@ class DDPGTrainer:
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
         self.progress, self.gamma = progress, gamma
+        self.video_every, self.video_size = video_every, video_size
+        self.evaluations = 0
         self.journal = ReplayJournal(self.run_dir / "replay")
         self.frames = self.updates = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames = float("nan"), None
@@ -192,7 +199,14 @@ class DDPGTrainer:
         """Run the test episodes now; log ``eval/return_mean``, ``eval/return_std`` and the critic's
         calibration (``eval/q_mean`` beside ``eval/observed_return_mean``, and the per-step pairs in
         ``q_calibration.jsonl``)."""
-        rollouts = run_test_episodes(self.eval_env, self.actor, self.eval_episodes)
+        frames: list = []  # the first episode's pictures, on evaluations that record a video
+        video = self.video_every > 0 and self.evaluations % self.video_every == 0
+        on_step = frame_recorder(self.eval_env, frames, self.video_size) if video else None
+        rollouts = run_test_episodes(self.eval_env, self.actor, self.eval_episodes, on_step=on_step)
+        self.evaluations += 1
+        if frames:
+            self.metrics.log_video(write_mp4(self.run_dir / "videos" / f"eval_{self.frames:09d}.mp4", frames),
+                                   self.frames)
         returns = [r["next", "reward"].sum().item() for r in rollouts]
         q, observed = q_calibration(rollouts, self.critic, self.gamma)
         result = {"eval/return_mean": float(np.mean(returns)), "eval/return_std": float(np.std(returns)),
@@ -221,7 +235,8 @@ class DDPGTrainer:
             "counters": {"frames": self.frames, "updates": self.updates, "physics_errors": self.physics_errors,
                          "replay_written": self.buffer.write_count},
             "loop": {"owed_updates": self._owed_updates, "losses": dict(self._losses),
-                     "last_eval_frames": self._last_eval_frames, "last_eval_return": self.last_eval_return},
+                     "last_eval_frames": self._last_eval_frames, "last_eval_return": self.last_eval_return,
+                     "evaluations": self.evaluations},
             # The collector's current step (observation, noise state) lives in its carrier tensordict.
             "collector": {**collector, "carrier": self.collector._carrier.to_dict()},
             "envs": {"train": env_state(self.collector.env), "eval": env_state(self.eval_env)},
@@ -243,7 +258,7 @@ class DDPGTrainer:
                                                                                 "physics_errors"))
         self.journal.restore(self.buffer, counters["replay_written"])
         self._owed_updates, self._last_eval_frames = loop["owed_updates"], loop["last_eval_frames"]
-        self.last_eval_return = loop["last_eval_return"]
+        self.last_eval_return, self.evaluations = loop["last_eval_return"], loop["evaluations"]
         self._losses = defaultdict(list, loop["losses"])
         collector = dict(state["collector"])
         carrier = collector.pop("carrier")

@@ -9,3 +9,5 @@ utd_ratio: 1.0            # gradient steps per collected frame (paper: one per e
 log_every: 1000           # frames between logged loss averages and frames/s
 progress: ${progress}
 gamma: ${loss.gamma}           # discount of the observed returns the critic's estimates are compared with
+video_every: 0             # record a test episode every N evaluations to run_dir/videos (0: never)
+video_size: 128            # dm_control video frames are video_size x video_size
