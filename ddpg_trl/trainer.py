@@ -23,7 +23,6 @@ from ddpg_trl.replay_journal import ReplayJournal
 from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
 from ddpg_trl.video import frame_recorder, write_mp4
 
-
 # The signal a job system sends before preempting a job (submitit's default; SLURM's --signal=USR2@90).
 PREEMPT_SIGNAL = signal.SIGUSR2
 
