@@ -371,7 +371,7 @@ def plot_calibration(groups: dict[str, list[Run]], path: Path, title: str) -> Pa
         >>> plot_calibration({"paper / state": runs}, Path("report/q_pendulum.png"), "pendulum")  # doctest: +SKIP
     """
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(groups), figsize=(4.6 * len(groups), 4.2), squeeze=False,
+    fig, axes = plt.subplots(1, len(groups), figsize=(5.6 * len(groups), 4.6), squeeze=False,
                              layout="constrained")
     for ax, (label, runs) in zip(axes[0], groups.items()):
         q = np.concatenate([r.calibration[0] for r in runs])

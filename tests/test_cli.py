@@ -1,6 +1,7 @@
 """The command line as a user runs it: `python -m ddpg_trl.train` and `python -m ddpg_trl.evaluate`."""
 
 import json
+import os
 
 import pytest
 import torch
@@ -73,8 +74,11 @@ def test_dm_control_task_runs_end_to_end(tmp_path):
     assert all(0 <= r["eval/return_mean"] <= 1000 for r in evals)
 
 
-@pytest.mark.parametrize("launcher, banner", [(None, "Joblib.Parallel(n_jobs=2"),  # the default
-                                              ("submitit_local", "Submitit 'local' sweep")])
+@pytest.mark.parametrize("launcher, banner", [
+    # The default: joblib, one job per core at threads=1.
+    (None, f"Joblib.Parallel(n_jobs={len(os.sched_getaffinity(0))}"),
+    ("submitit_local", "Submitit 'local' sweep"),
+])
 def test_multirun_sweep_gives_each_run_its_directory(tmp_path, launcher, banner):
     choice = [f"hydra/launcher={launcher}"] if launcher else []
     proc = run_module("ddpg_trl.train", "-m", "+task=pendulum", "seed=0,1", *TINY, *choice,
