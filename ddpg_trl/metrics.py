@@ -43,6 +43,15 @@ class MetricsWriter:
                 if math.isfinite(value):
                     self.logger.log_scalar(name, value, step=int(frames))
 
+    def truncate(self, frames: int) -> int:
+        """Drop the rows of both files logged after ``frames`` (see :func:`truncate_metrics`); return how
+        many metric rows went."""
+        self._file.close()
+        dropped = truncate_metrics(self.path.parent, frames)
+        truncate_metrics(self.path.parent, frames, self.calibration_path.name)
+        self._file = self.path.open("a", buffering=1)
+        return dropped
+
     def log_calibration(self, q: torch.Tensor, observed: torch.Tensor, frames: int, points: int = 1000) -> None:
         """Append one evaluation's (Q estimate, observed discounted return) pairs to ``q_calibration.jsonl``,
         thinned evenly to at most ``points`` pairs."""

@@ -86,14 +86,14 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False) -> float:
     if frames >= cfg.total_frames:
         raise ConfigError(f"the run already has {frames} frames; pass total_frames=N with N > {frames} "
                           "to train it further")
-    dropped = truncate_metrics(run_dir, frames)
-    truncate_metrics(run_dir, frames, "q_calibration.jsonl")
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     trainer = build_trainer(cfg)
     try:
         notes = trainer.load_state_dict(state)
     except (RuntimeError, KeyError, ValueError) as err:
         raise CheckpointError(f"cannot resume from {str(file)!r}: {str(err).splitlines()[0]}") from err
+    # Only once the checkpoint has loaded: drop what the stopped process logged after it.
+    dropped = trainer.metrics.truncate(frames)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     print(f"resuming {run_dir} at frame {frames} from {file.name}"
           + (f"; dropped {dropped} metric rows logged after it" if dropped else ""))
     for note in notes:
