@@ -53,13 +53,14 @@ def _main(cfg: DictConfig) -> float:
     return _run(build_trainer(cfg), run_dir)
 
 
-def resume(path: str, overrides: list[str], finished_ok: bool = False) -> float:
+def resume(path: str, overrides: list[str], finished_ok: bool = False, state: dict | None = None) -> float:
     """Continue the run that ``path`` (a run directory or one of its checkpoint files) belongs to.
 
     Args:
         path: the run directory, or a checkpoint file under its ``checkpoints/``.
         overrides: ``key=value`` changes, limited to ``RESUME_OVERRIDABLE`` (e.g. ``total_frames=200000``).
         finished_ok: return quietly, rather than fail, when the run has all its frames already.
+        state: the checkpoint at ``path``, if the caller has loaded it already.
 
     Example:
         >>> resume("runs/cartpole_swingup/2026-12-13_10-00-00_seed0", ["total_frames=200000"])  # doctest: +SKIP
@@ -68,7 +69,7 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False) -> float:
     run_dir = file.parent.parent if file.parent.name == "checkpoints" else Path(path)
     if not (run_dir / "config.yaml").is_file():
         raise CheckpointError(f"{str(run_dir)!r} holds no config.yaml: it is not a ddpg_trl run directory")
-    state = load_checkpoint(file)
+    state = state if state is not None else load_checkpoint(file)
     cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), state["config"])
     _check_same_run(cfg, OmegaConf.load(run_dir / "config.yaml"), file)
     cfg.run_dir = str(run_dir)  # the directory may have moved since the run started
@@ -105,16 +106,18 @@ def _auto_resume(cfg: DictConfig, run_dir: Path) -> float:
     """Continue a requeued or relaunched job (or leave it be if it has finished) when its config is the
     run's own, apart from what a resume may change."""
     try:
-        saved = OmegaConf.create(load_checkpoint(run_dir)["config"])
+        state = load_checkpoint(run_dir)
     except CheckpointError as err:
         sys.exit(f"error: {err}")
+    saved = OmegaConf.create(state["config"])
     free = ("run_dir", "resume", *RESUME_OVERRIDABLE)
     current = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
     changed = [k for k in _changed_keys(saved, current) if k.split(".")[0] not in free]
     if changed:
         sys.exit(f"error: resume=auto found a run in {str(run_dir)!r} whose {changed[0]} differs from this "
                  "command's; use another run directory for a different experiment")
-    return _resume_or_exit(str(run_dir), [f"{k}={cfg[k]}" for k in RESUME_OVERRIDABLE], finished_ok=True)
+    return _resume_or_exit(str(run_dir), [f"{k}={cfg[k]}" for k in RESUME_OVERRIDABLE], finished_ok=True,
+                           state=state)
 
 
 def _changed_keys(a, b, prefix: str = "") -> list[str]:
@@ -126,9 +129,10 @@ def _changed_keys(a, b, prefix: str = "") -> list[str]:
     return [k for key in sorted(set(a) | set(b)) for k in _changed_keys(a.get(key), b.get(key), f"{prefix}{key}.")]
 
 
-def _resume_or_exit(path: str, overrides: list[str], finished_ok: bool = False) -> float:
+def _resume_or_exit(path: str, overrides: list[str], finished_ok: bool = False,
+                    state: dict | None = None) -> float:
     try:
-        return resume(path, overrides, finished_ok)
+        return resume(path, overrides, finished_ok, state)
     except (CheckpointError, ConfigError, OmegaConfBaseException) as err:
         sys.exit(f"error: {err}")
 
