@@ -170,3 +170,14 @@ def test_a_preempted_submitit_job_requeues_and_resumes_by_itself(tmp_path, unint
     logs = "".join(p.read_text() for p in (sweep / ".submitit").rglob("*_log.out"))
     assert "preempted at frame" in logs and "resuming" in logs
     assert _comparable(run_dir) == uninterrupted
+
+
+def test_ctrl_c_writes_a_checkpoint_and_exits_130(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir)
+    _wait_until(proc, lambda: _frames_logged(run_dir) >= 400)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "SIGINT received" in stderr and "Traceback" not in stderr
+    assert load_checkpoint(run_dir)["counters"]["frames"] >= 400
