@@ -12,7 +12,7 @@ node               called with
 ``network.critic`` ``observation_spec=``, ``action_spec=``
 ``exploration``    ``spec=`` (the action spec)
 ``loss``           ``actor_network=``, ``value_network=``
-``target_update``  ``loss_module=``
+``target_update``  ``loss_module=`` (``null``: no target update, for a loss without targets)
 ``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
 ``collector``      ``create_env_fn=``, ``policy=`` (actor followed by the exploration module)
 ``logger``         nothing (a complete node, or empty for no logger)
