@@ -36,7 +36,8 @@ class ReplayJournal:
     def save(self, buffer: ReplayBuffer) -> None:
         """Write the transitions added to ``buffer`` since the last saved chunk, and prune dead chunks."""
         written, capacity = buffer.write_count, buffer.storage.max_size
-        first = self._chunks()[-1][1] if self._chunks() else 0
+        chunks = self._chunks()
+        first = chunks[-1][1] if chunks else 0
         if written > first:
             if written - first > capacity:
                 raise ValueError(f"{written - first} transitions since the last checkpoint exceed the buffer "
@@ -47,7 +48,7 @@ class ReplayJournal:
             tmp = path.with_name(path.name + ".tmp")
             torch.save(buffer.storage.get(positions).to_dict(), tmp)
             os.replace(tmp, path)  # a kill mid-write leaves only a .tmp file, which restore ignores
-        for start, end, path in self._chunks():
+        for _, end, path in chunks:  # the chunk just written is never among the dead
             if end <= written - capacity:
                 path.unlink()
 
