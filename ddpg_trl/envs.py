@@ -14,13 +14,13 @@ from __future__ import annotations
 import logging
 
 import torch
-from dm_control.rl.control import PhysicsError
 from tensordict import TensorDictBase
 from torchrl.data import Categorical
 from torchrl.envs import (
     CatTensors,
     Compose,
     DMControlEnv,
+    DMControlWrapper,
     DoubleToFloat,
     EnvBase,
     GymEnv,
@@ -30,36 +30,18 @@ from torchrl.envs import (
     TransformedEnv,
 )
 
+# After torchrl: dm_control's suite loads the GL libraries, and Mesa's LLVM loaded before triton's (which
+# tensordict imports through torch.compile) crashes the process.
+from dm_control.rl.control import PhysicsError  # noqa: E402
+from dm_control.suite.wrappers import pixels as dm_pixels  # noqa: E402
+
 log = logging.getLogger(__name__)
 
 PHYSICS_ERROR_KEY = "physics_error"
 
 
-class StableDMControlEnv(DMControlEnv):
-    """A ``DMControlEnv`` on which a diverged simulation ends the episode instead of raising.
-
-    When dm_control raises ``PhysicsError`` during a step, the step returns ``done=True``,
-    ``truncated=True``, ``terminated=False`` (a numerical blow-up is not a terminal state of the task, so
-    the TD target keeps bootstrapping), reward 0 (rewards of frame-skip sub-steps already taken are
-    dropped) and the last valid observation. The boolean entry ``"physics_error"`` (shaped like
-    ``"done"``, declared in the observation spec) is True on that step and False on every other step and
-    reset. The next ``reset()`` starts a clean episode.
-
-    Args:
-        env_name: suite domain, e.g. ``"cartpole"``.
-        task_name: task within the domain, e.g. ``"swingup"``.
-        **kwargs: passed to :class:`~torchrl.envs.DMControlEnv` (``from_pixels``, ``frame_skip``,
-            ``device``, ...).
-
-    Example:
-        >>> import numpy as np
-        >>> env = StableDMControlEnv("cartpole", "swingup")
-        >>> td = env.reset()
-        >>> env._env.physics.data.qvel[:] = np.nan  # make the next step diverge
-        >>> td = env.rand_step(td)
-        >>> td["next", "physics_error"].item(), td["next", "truncated"].item(), td["next", "terminated"].item()
-        (True, True, False)
-    """
+class _StablePhysics:
+    """A diverged simulation ends the episode instead of raising (see :class:`StableDMControlEnv`)."""
 
     def _make_specs(self, env) -> None:
         super()._make_specs(env)
@@ -87,12 +69,56 @@ class StableDMControlEnv(DMControlEnv):
             log.warning("dm_control physics diverged, ending the episode as a truncation: %s", err)
         # dm_control raised before marking the episode over; mark it as after a last step, so that even a
         # stray step() (without reset()) restarts the episode instead of stepping the diverged physics.
-        getattr(self._env, "_env", self._env)._reset_next_step = True  # unwraps the pixels wrapper
+        unwrap_dm_env(self._env)._reset_next_step = True
         true = torch.ones(self.full_done_spec["done"].shape, dtype=torch.bool, device=self.device)
         out = self._last_obs.clone()
         out.update({self.reward_key: self.reward_spec.zero(), "done": true, "truncated": true.clone(),
                     "terminated": ~true, PHYSICS_ERROR_KEY: true.clone()})
         return out
+
+
+def unwrap_dm_env(env):
+    """The ``control.Environment`` inside dm_control pixel wrappers (which only forward attribute reads)."""
+    while isinstance(env, dm_pixels.Wrapper):
+        env = env._env
+    return env
+
+
+class StableDMControlEnv(_StablePhysics, DMControlEnv):
+    """A ``DMControlEnv`` on which a diverged simulation ends the episode instead of raising.
+
+    When dm_control raises ``PhysicsError`` during a step, the step returns ``done=True``,
+    ``truncated=True``, ``terminated=False`` (a numerical blow-up is not a terminal state of the task, so
+    the TD target keeps bootstrapping), reward 0 (rewards of frame-skip sub-steps already taken are
+    dropped) and the last valid observation. The boolean entry ``"physics_error"`` (shaped like
+    ``"done"``, declared in the observation spec) is True on that step and False on every other step and
+    reset. The next ``reset()`` starts a clean episode.
+
+    Args:
+        env_name: suite domain, e.g. ``"cartpole"``.
+        task_name: task within the domain, e.g. ``"swingup"``.
+        **kwargs: passed to :class:`~torchrl.envs.DMControlEnv` (``from_pixels``, ``frame_skip``,
+            ``device``, ...).
+
+    Example:
+        >>> import numpy as np
+        >>> env = StableDMControlEnv("cartpole", "swingup")
+        >>> td = env.reset()
+        >>> env._env.physics.data.qvel[:] = np.nan  # make the next step diverge
+        >>> td = env.rand_step(td)
+        >>> td["next", "physics_error"].item(), td["next", "truncated"].item(), td["next", "terminated"].item()
+        (True, True, False)
+    """
+
+
+class StableDMControlWrapper(_StablePhysics, DMControlWrapper):
+    """A ``DMControlWrapper`` (over an already built dm_control env) with the same divergence handling as
+    :class:`StableDMControlEnv`.
+
+    Args:
+        env: a dm_control environment, possibly inside pixel wrappers.
+        **kwargs: passed to :class:`~torchrl.envs.DMControlWrapper`.
+    """
 
 
 def _bookkeeping(env: EnvBase, max_episode_steps: int | None, seed: int | None) -> TransformedEnv:

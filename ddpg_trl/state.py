@@ -21,6 +21,8 @@ import numpy as np
 import torch
 from torchrl.envs import EnvBase, TransformedEnv
 
+from ddpg_trl.envs import unwrap_dm_env
+
 
 def rng_state() -> dict[str, Any]:
     """The global torch, numpy and Python random states."""
@@ -41,11 +43,11 @@ def env_state(env: EnvBase) -> dict[str, Any] | None:
     It holds MuJoCo's full integration state (time, positions, velocities, controls, solver warm start),
     the episode's step count and the env's random generator, which draws the next episode's start.
     """
-    inner = getattr(env.base_env if isinstance(env, TransformedEnv) else env, "_env", None)
+    inner = unwrap_dm_env(getattr(env.base_env if isinstance(env, TransformedEnv) else env, "_env", None))
     if hasattr(inner, "physics") and hasattr(inner, "task"):  # dm_control.rl.control.Environment
         return {"kind": "dm_control", "mujoco": _mujoco_state(inner.physics.model.ptr, inner.physics.data.ptr),
                 "step_count": inner._step_count, "reset_next_step": inner._reset_next_step,
-                "random": _numpy_state(inner.task.random.get_state())}
+                "random": _numpy_state(inner.task.random.get_state()), "transforms": _transform_state(env)}
     unwrapped = getattr(inner, "unwrapped", None)
     if hasattr(unwrapped, "model") and hasattr(unwrapped, "data"):  # a Gymnasium MujocoEnv
         return {"kind": "gymnasium", "mujoco": _mujoco_state(unwrapped.model, unwrapped.data),
@@ -56,8 +58,10 @@ def env_state(env: EnvBase) -> dict[str, Any] | None:
 
 def set_env_state(env: EnvBase, state: dict[str, Any]) -> None:
     """Restore what :func:`env_state` returned into an env of the same kind."""
-    inner = (env.base_env if isinstance(env, TransformedEnv) else env)._env
+    inner = unwrap_dm_env((env.base_env if isinstance(env, TransformedEnv) else env)._env)
     if state["kind"] == "dm_control":
+        if state.get("transforms"):  # e.g. CatFrames' stack of the latest frames
+            env.transform.load_state_dict(state["transforms"])
         physics = inner.physics
         _set_mujoco_state(physics.model.ptr, physics.data.ptr, state["mujoco"])
         inner._step_count, inner._reset_next_step = state["step_count"], state["reset_next_step"]
@@ -68,6 +72,13 @@ def set_env_state(env: EnvBase, state: dict[str, Any]) -> None:
         for wrapper, counters in zip(_wrappers(inner), state["wrappers"]):
             wrapper.__dict__.update(counters)
         unwrapped.np_random.bit_generator.state = state["np_random"]
+
+
+def _transform_state(env: EnvBase) -> dict[str, torch.Tensor]:
+    """Buffers of stateful env transforms (frame stacks); empty for the state-based pipeline."""
+    if not isinstance(env, TransformedEnv):
+        return {}
+    return {k: v.clone() for k, v in env.transform.state_dict().items()}
 
 
 def _mujoco_state(model, data) -> torch.Tensor:
