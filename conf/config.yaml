@@ -12,6 +12,7 @@ defaults:
   - collector: default
   - trainer: default
   - logger: csv
+  - obs: state          # state | pixels | pixels_state
   - experiment: paper
   - override hydra/launcher: local   # joblib, jobs sized to the cores (conf/hydra/launcher/local.yaml)
 

@@ -8,7 +8,7 @@ the runtime objects it needs, so a user's replacement receives exactly the same 
 node               called with
 =================  ==========================================================================
 ``env``            ``seed=``
-``network.actor``  ``observation_spec=``, ``action_spec=``
+``network.actor``  ``observation_spec=`` (see :func:`network_observation_spec`), ``action_spec=``
 ``network.critic`` ``observation_spec=``, ``action_spec=``
 ``exploration``    ``spec=`` (the action spec)
 ``loss``           ``actor_network=``, ``value_network=``
@@ -42,9 +42,17 @@ def seed_everything(seed: int) -> None:
     np.random.seed(seed)
 
 
+def network_observation_spec(env):
+    """What network factories receive as ``observation_spec``: the ``"observation"`` entry's spec for
+    low-dimensional envs, the whole observation spec (``"pixels"``, and ``"observation"`` for pixels +
+    features) for pixel envs."""
+    spec = env.observation_spec
+    return spec if "pixels" in spec.keys() else spec["observation"]
+
+
 def build_networks(cfg: DictConfig, env):
     """Build the actor and critic for ``env`` from ``cfg.network``, in eval mode (ready to act)."""
-    specs = dict(observation_spec=env.observation_spec["observation"], action_spec=env.action_spec)
+    specs = dict(observation_spec=network_observation_spec(env), action_spec=env.action_spec)
     return instantiate(cfg.network.actor)(**specs).eval(), instantiate(cfg.network.critic)(**specs).eval()
 
 

@@ -36,12 +36,20 @@ def available_tasks() -> list[str]:
 
 
 @dataclass
+class TaskPixels:
+    """Per-task pixel settings that task files give (used by ``experiment=modern_pixels``)."""
+
+    action_repeat: int = 2  # PlaNet/CURL/DrQ's per-task value where they give one, else DrQ-v2's 2
+
+
+@dataclass
 class TrainConfig:
     """Top-level keys of a training run: the documented, stable command-line surface."""
 
     task_name: Optional[str] = None  # set by the task file; None means no task was chosen
     preset: str = "paper"  # set by the experiment file: the name reports group runs by
     ablation: str = "none"  # set by an ablation file (+ablation=NAME)
+    obs: str = "state"  # set by the obs file: state, pixels or pixels_state
     seed: int = 0
     total_frames: int = 1_000_000  # environment steps collected in the whole run
     init_random_frames: int = 5_000  # uniform random actions before the policy acts and learning starts
@@ -63,6 +71,7 @@ class TrainConfig:
     collector: Any = field(default_factory=dict)
     trainer: Any = field(default_factory=dict)
     logger: Any = None
+    pixels: TaskPixels = field(default_factory=TaskPixels)
 
 
 ConfigStore.instance().store(name="base_train", node=TrainConfig)
@@ -111,6 +120,11 @@ def validate(cfg) -> None:
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
         (cfg.threads > 0, "threads must be positive"),
     ]
+    target = str(OmegaConf.select(cfg, "env._target_", default=""))
+    if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
+        checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
+    if cfg.obs != "state" and cfg.preset == "modern":
+        checks.append((False, "experiment=modern is the low-dimensional preset; for pixels use experiment=modern_pixels"))
     tau = OmegaConf.select(cfg, "target_update.tau")
     if tau is not None:
         checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))

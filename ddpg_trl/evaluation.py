@@ -53,7 +53,7 @@ def q_calibration(rollouts: list[TensorDictBase], critic: nn.Module,
 
     Args:
         rollouts: test episodes from :func:`run_test_episodes`.
-        critic: the Q network (reads ``observation`` and ``action``), run on running batch-norm statistics.
+        critic: the Q network (reads its ``in_keys``: observation entries and ``action``), run on running batch-norm statistics.
         gamma: the discount.
 
     Returns:
@@ -65,7 +65,8 @@ def q_calibration(rollouts: list[TensorDictBase], critic: nn.Module,
     estimates, observed = [], []
     with module_mode(False, critic):
         for rollout in rollouts:
-            estimates.append(critic(rollout.select("observation", "action").clone())["state_action_value"].flatten())
+            inputs = rollout.select(*critic.in_keys).clone()
+            estimates.append(critic(inputs)["state_action_value"].flatten())
             rewards = rollout["next", "reward"].flatten().double()
             to_go, running = torch.empty_like(rewards), 0.0
             for t in range(len(rewards) - 1, -1, -1):

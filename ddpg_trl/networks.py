@@ -17,7 +17,7 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorSpec
-from torchrl.modules import MLP, TanhModule, ValueOperator
+from torchrl.modules import MLP, ConvNet, TanhModule, ValueOperator
 
 
 class BatchNorm(nn.BatchNorm1d):
@@ -147,3 +147,168 @@ def make_critic(
     net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
                     action_layer)
     return ValueOperator(net, in_keys=["observation", "action"])
+
+
+# -- pixel networks -------------------------------------------------------------------------------------
+
+class BatchNorm2d(nn.BatchNorm2d):
+    """``BatchNorm2d`` that also takes one unbatched image ``[C, H, W]`` (a single env acting)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return super().forward(x[None])[0] if x.dim() == 3 else super().forward(x)
+
+
+class PixelEncoder(nn.Module):
+    """The paper's convolutional trunk: conv layers without pooling, flattened to one feature vector.
+
+    Args:
+        in_channels: channels of the stacked observation (9 for three RGB frames).
+        image_size: height and width of the frames.
+        channels: filters per conv layer. Paper: three layers of 32.
+        kernel_size: kernel of every conv layer (the paper does not give it).
+        strides: stride per layer (the paper does not give them).
+        batch_norm: normalise after each conv layer.
+        trunk_features: ``None`` (paper) passes the flattened conv output on; a number adds DrQ-v2's
+            trunk, Linear to that many features, LayerNorm, tanh.
+    """
+
+    def __init__(self, in_channels: int, image_size: int, channels: Sequence[int] = (32, 32, 32),
+                 kernel_size: int = 3, strides: Sequence[int] = (2, 2, 2), batch_norm: bool = True,
+                 trunk_features: int | None = None) -> None:
+        super().__init__()
+        norm = dict(norm_class=BatchNorm2d, norm_kwargs=[{"num_features": c} for c in channels]) if batch_norm else {}
+        self.conv = ConvNet(in_features=in_channels, num_cells=list(channels), kernel_sizes=kernel_size,
+                            strides=list(strides), activation_class=nn.ReLU, **norm)
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, in_channels, image_size, image_size)).shape[-1]
+        self.trunk = (nn.Sequential(nn.Linear(flat, trunk_features), nn.LayerNorm(trunk_features), nn.Tanh())
+                      if trunk_features else nn.Identity())
+        self.out_features = trunk_features or flat
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        return self.trunk(self.conv(pixels))
+
+
+class PixelActorNet(nn.Module):
+    """mu(pixels[, features]): conv encoder, then (BN) fully connected layers, pre-tanh action."""
+
+    def __init__(self, encoder: PixelEncoder, feature_dim: int, action_dim: int, hidden_sizes: Sequence[int],
+                 batch_norm: bool, final_init: float) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.head = _mlp(encoder.out_features + feature_dim, hidden_sizes, action_dim, batch_norm, final_init)
+
+    def forward(self, pixels: torch.Tensor, *features: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.encoder(pixels), *features], dim=-1))
+
+
+class PixelCriticNet(nn.Module):
+    """Q(pixels[, features], a): conv encoder, then :class:`CriticNet`'s layers (the action joining late)."""
+
+    def __init__(self, encoder: PixelEncoder, feature_dim: int, action_dim: int, hidden_sizes: Sequence[int],
+                 batch_norm: bool, final_init: float, action_layer: int) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.head = CriticNet(encoder.out_features + feature_dim, action_dim, hidden_sizes, batch_norm,
+                              final_init, action_layer)
+
+    def forward(self, pixels: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
+        *features, action = rest
+        return self.head(torch.cat([self.encoder(pixels), *features], dim=-1), action)
+
+
+def _pixel_inputs(observation_spec, pixel_key: str) -> tuple[list[str], int, int, int]:
+    """In-keys (pixels first, then the feature vector when there is one), channels, size, feature width."""
+    pixels = observation_spec[pixel_key]
+    keys, feature_dim = [pixel_key], 0
+    if "observation" in observation_spec.keys():
+        keys.append("observation")
+        feature_dim = observation_spec["observation"].shape[-1]
+    return keys, pixels.shape[-3], pixels.shape[-1], feature_dim
+
+
+def make_pixel_actor(
+    *,
+    observation_spec: TensorSpec,
+    action_spec: TensorSpec,
+    hidden_sizes: Sequence[int] = (200, 200),
+    channels: Sequence[int] = (32, 32, 32),
+    kernel_size: int = 3,
+    strides: Sequence[int] = (2, 2, 2),
+    batch_norm: bool = True,
+    final_init: float = 3e-4,
+    trunk_features: int | None = None,
+    pixel_key: str = "pixels",
+) -> TensorDictSequential:
+    """Deterministic policy from pixels (and features, when the env keeps ``"observation"``).
+
+    Args:
+        observation_spec: the env's whole observation spec (pixels, and features for pixels + features).
+        action_spec: bounded action spec; its bounds scale the tanh output.
+        hidden_sizes: fully connected layers after the encoder. Paper: ``(200, 200)``.
+        channels: filters per conv layer. Paper: ``(32, 32, 32)``.
+        kernel_size: conv kernel size.
+        strides: conv strides.
+        batch_norm: batch normalization in the encoder and the fully connected layers. Paper: on.
+        final_init: half-width of the output layer's uniform init. Paper (pixels): ``3e-4``.
+        trunk_features: see :class:`PixelEncoder` (``None``: the paper's, no trunk).
+        pixel_key: the pixel entry.
+
+    Example:
+        >>> from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+        >>> env = make_dmcontrol_pixel_env("cartpole", "swingup")
+        >>> actor = make_pixel_actor(observation_spec=env.observation_spec, action_spec=env.action_spec).eval()
+        >>> actor(env.reset())["action"].shape
+        torch.Size([1])
+    """
+    keys, in_channels, size, feature_dim = _pixel_inputs(observation_spec, pixel_key)
+    encoder = PixelEncoder(in_channels, size, channels, kernel_size, strides, batch_norm, trunk_features)
+    net = PixelActorNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init)
+    return TensorDictSequential(
+        TensorDictModule(net, in_keys=keys, out_keys=["action_preactivation"]),
+        TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
+    )
+
+
+def make_pixel_critic(
+    *,
+    observation_spec: TensorSpec,
+    action_spec: TensorSpec,
+    hidden_sizes: Sequence[int] = (200, 200),
+    channels: Sequence[int] = (32, 32, 32),
+    kernel_size: int = 3,
+    strides: Sequence[int] = (2, 2, 2),
+    batch_norm: bool = True,
+    final_init: float = 3e-4,
+    action_layer: int = 1,
+    trunk_features: int | None = None,
+    pixel_key: str = "pixels",
+) -> ValueOperator:
+    """Action-value critic from pixels (and features): its own encoder, then the action joining at
+    hidden layer ``action_layer`` as in the low-dimensional critic.
+
+    Args:
+        observation_spec: the env's whole observation spec.
+        action_spec: action spec.
+        hidden_sizes: fully connected layers after the encoder. Paper: ``(200, 200)``.
+        channels: filters per conv layer.
+        kernel_size: conv kernel size.
+        strides: conv strides.
+        batch_norm: batch normalization in the encoder and before the action input.
+        final_init: half-width of the output layer's uniform init.
+        action_layer: state-only hidden layers before the action joins (paper: 1).
+        trunk_features: see :class:`PixelEncoder`.
+        pixel_key: the pixel entry.
+
+    Example:
+        >>> from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+        >>> env = make_dmcontrol_pixel_env("cartpole", "swingup")
+        >>> critic = make_pixel_critic(observation_spec=env.observation_spec, action_spec=env.action_spec)
+        >>> critic.eval()(env.rand_step(env.reset()))["state_action_value"].shape
+        torch.Size([1])
+    """
+    keys, in_channels, size, feature_dim = _pixel_inputs(observation_spec, pixel_key)
+    encoder = PixelEncoder(in_channels, size, channels, kernel_size, strides, batch_norm, trunk_features)
+    net = PixelCriticNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
+                         action_layer)
+    return ValueOperator(net, in_keys=[*keys, "action"])

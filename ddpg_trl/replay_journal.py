@@ -46,7 +46,10 @@ class ReplayJournal:
             self.directory.mkdir(parents=True, exist_ok=True)
             path = self.directory / f"{first:012d}_{written:012d}.pt"
             tmp = path.with_name(path.name + ".tmp")
-            torch.save(buffer.storage.get(positions).to_dict(), tmp)
+            storage = buffer.storage
+            # A storage with its own compact form (FrameStackStorage) saves that, not rebuilt transitions.
+            chunk = storage.export_rows(positions) if hasattr(storage, "export_rows") else storage.get(positions).to_dict()
+            torch.save(chunk, tmp)
             os.replace(tmp, path)  # a kill mid-write leaves only a .tmp file, which restore ignores
         for _, end, path in chunks:  # the chunk just written is never among the dead
             if end <= written - capacity:
@@ -76,7 +79,12 @@ class ReplayJournal:
             return
         buffer._writer.load_state_dict({"_cursor": chunks[0][0] % capacity, "_write_count": chunks[0][0]})
         for start, end, path in chunks:
-            buffer.extend(TensorDict(torch.load(path, weights_only=True), batch_size=[end - start]))
+            chunk = torch.load(path, weights_only=True)
+            if hasattr(buffer.storage, "import_rows"):
+                buffer.storage.import_rows(torch.arange(start, end) % capacity, chunk)
+                buffer._writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
+            else:
+                buffer.extend(TensorDict(chunk, batch_size=[end - start]))
 
     def _chunks(self) -> list[tuple[int, int, Path]]:
         if not self.directory.is_dir():

@@ -4,3 +4,5 @@ env:
   domain: cartpole
   task: balance
 total_frames: 500_000
+pixels:
+  action_repeat: 8   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)

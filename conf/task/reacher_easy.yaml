@@ -4,3 +4,5 @@ env:
   domain: reacher
   task: easy
 total_frames: 500_000
+pixels:
+  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)

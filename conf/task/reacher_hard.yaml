@@ -4,3 +4,5 @@ env:
   domain: reacher
   task: hard
 total_frames: 1_000_000
+pixels:
+  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)

@@ -4,3 +4,5 @@ env:
   domain: walker
   task: run
 total_frames: 1_000_000
+pixels:
+  action_repeat: 2   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)
