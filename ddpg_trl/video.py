@@ -21,7 +21,8 @@ def frame_recorder(env: EnvBase, frames: list[np.ndarray], size: int = 128) -> C
     """A rollout callback that appends the env's current picture (``H x W x 3`` uint8) to ``frames``.
 
     Args:
-        env: a dm_control env (rendered at ``size`` x ``size`` from camera 0) or a Gymnasium env made with
+        env: a dm_control env (rendered at ``size`` x ``size`` from camera 0, or a pixel env's camera, at
+            most its offscreen buffer's size) or a Gymnasium env made with
             ``render_mode="rgb_array"`` (rendered at its own size).
         frames: the list to fill.
         size: height and width of dm_control frames.
@@ -31,8 +32,13 @@ def frame_recorder(env: EnvBase, frames: list[np.ndarray], size: int = 128) -> C
     """
     inner = (env.base_env if isinstance(env, TransformedEnv) else env)._env
     if hasattr(inner, "physics"):  # dm_control
+        # A pixel env's offscreen buffer is sized to its observations; frames cannot be larger.
+        offscreen = inner.physics.model.vis.global_
+        size = min(size, offscreen.offwidth, offscreen.offheight)
+        camera = getattr(inner, "_render_kwargs", {}).get("camera_id", 0)
+
         def render():
-            return inner.physics.render(height=size, width=size, camera_id=0)
+            return inner.physics.render(height=size, width=size, camera_id=camera)
     elif getattr(inner, "render_mode", None) == "rgb_array":  # Gymnasium
         render = inner.render
     else:
