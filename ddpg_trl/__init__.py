@@ -1,11 +1,12 @@
 """ddpg_trl: DDPG (Lillicrap et al., 2016) assembled from TorchRL components and wired by Hydra.
 
-Importing the package picks a headless MuJoCo rendering backend (EGL) unless ``MUJOCO_GL`` is set
-already: dm_control reads the variable once, at import time.
+Importing the package picks a headless MuJoCo rendering backend (``MUJOCO_GL``) before dm_control or
+TorchRL's envs import, since they read the variable once; see :mod:`ddpg_trl.rendering`. A value the
+user set is kept.
 """
 
-import os
+from ddpg_trl.rendering import select_gl_backend as _select_gl_backend
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+_select_gl_backend()
 
 __version__ = "0.1.0"
