@@ -1,6 +1,7 @@
 """Pixel-observation frames/s on cartpole_swingup: dm_control's default rendering, the tuned setting
-(`configure_offscreen(..., quality="fast")`) and raw MuJoCo (`mujoco.Renderer` with the same settings),
-at 64x64 and 84x84, plus how faithful the tuned frames are to the default ones on four domains.
+(`configure_offscreen(..., quality="fast")`), raw MuJoCo (`mujoco.Renderer` with the same settings) and
+ddpg_trl's pixel env (tuned setting, one reused camera, TorchRL transforms), at 64x64 and 84x84, plus how
+faithful the tuned frames are to the default ones on four domains.
 
     python benchmarks/render.py [--rounds 7] [--seconds 0.4] [--sizes 64 84]
 
@@ -35,8 +36,26 @@ from ddpg_trl.rendering import (  # noqa: E402
 DOMAINS = [("cartpole", "swingup", 0), ("cheetah", "run", 0), ("walker", "walk", 0), ("quadruped", "walk", 2)]
 
 
+def make_env_variant(size: int, quality: str = "fast"):
+    """One step of ddpg_trl's pixel env (agent stacking, action repeat 1: one render per step), with
+    TorchRL's transforms, CatFrames and episode bookkeeping included."""
+    from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+
+    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=size, stack_mode="agent", action_repeat=1, seed=0,
+                                   render_quality=quality)
+    state = {"td": env.reset()}
+
+    def frame(with_step: bool = True):
+        _, state["td"] = env.step_and_maybe_reset(env.rand_action(state["td"]))
+
+    frame.settings = None
+    return frame
+
+
 def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "swingup", camera: int = 0):
     """A callable that does one control step and renders one frame with the named variant."""
+    if name.startswith("env"):
+        return make_env_variant(size, "aliased" if name == "env_aliased" else "fast")
     import mujoco
     import numpy as np
     from dm_control import suite
@@ -94,17 +113,24 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 84])
     args = parser.parse_args()
     backend = require_gl_backend()
+    import torch
+
+    torch.set_num_threads(1)  # as training runs (threads=1): torch and llvmpipe's threads share the cores
     started = time.perf_counter()
 
     by_size = {}
     for size in args.sizes:
-        frames = {name: make_variant(name, size) for name in ("default", "tuned", "raw")}
+        frames = {name: make_variant(name, size) for name in ("default", "tuned", "raw", "env", "env_aliased")}
         fps = alternate(frames, args.rounds, args.seconds)
         by_size[size] = {
             "fps_default": round(fps["default"], 1), "fps_tuned": round(fps["tuned"], 1),
-            "fps_raw": round(fps["raw"], 1),
+            "fps_raw": round(fps["raw"], 1), "fps_env": round(fps["env"], 1),
             "tuned_over_default": round(fps["tuned"] / fps["default"], 2),
             "tuned_over_raw": round(fps["tuned"] / fps["raw"], 2),
+            "env_over_default": round(fps["env"] / fps["default"], 2),
+            "env_over_raw": round(fps["env"] / fps["raw"], 2),
+            "fps_env_aliased": round(fps["env_aliased"], 1),
+            "env_aliased_over_default": round(fps["env_aliased"] / fps["default"], 2),
             "vis_default": frames["default"].settings, "vis_tuned": frames["tuned"].settings,
         }
 

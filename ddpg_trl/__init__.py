@@ -9,4 +9,8 @@ from ddpg_trl.rendering import select_gl_backend as _select_gl_backend
 
 _select_gl_backend()
 
+# tensordict loads triton (through torch.compile) on import; loading it after Mesa's GL libraries, which
+# bring their own LLVM, crashes the process. Every part of ddpg_trl needs tensordict anyway.
+import tensordict  # noqa: E402,F401
+
 __version__ = "0.1.0"

@@ -40,6 +40,7 @@ from ddpg_trl.envs import PHYSICS_ERROR_KEY, StableDMControlWrapper
 
 # After torchrl (see ddpg_trl.envs): the suite loads the GL libraries.
 from dm_control import suite  # noqa: E402
+from dm_control.mujoco import Camera  # noqa: E402
 from dm_control.suite.wrappers import pixels as dm_pixels  # noqa: E402
 from dm_env import specs  # noqa: E402
 
@@ -76,11 +77,14 @@ class RepeatedPixels(dm_pixels.Wrapper):
                          render_kwargs={"height": height, "width": width, "camera_id": camera_id})
         self._repeat, self._render_every_step = repeat, render_every_step
         self._frames_per_step = repeat if render_every_step else 1
+        # One camera for the whole run: physics.render() builds a new camera and scene on every call,
+        # which costs about a third of a 64x64 frame on a CPU renderer.
+        self._camera = Camera(env.physics, height=height, width=width, camera_id=camera_id)
         self._observation_spec[PIXELS_KEY] = specs.Array(
             shape=(self._frames_per_step, height, width, 3), dtype=np.uint8, name=PIXELS_KEY)
 
     def _render(self) -> np.ndarray:
-        return self._env.physics.render(**self._render_kwargs)
+        return self._camera.render().copy()  # the camera reuses its output buffer
 
     def _with_pixels(self, time_step, frames: list[np.ndarray]):
         frames = frames + [frames[-1]] * (self._frames_per_step - len(frames))

@@ -318,8 +318,10 @@ def configure_offscreen(physics, height: int, width: int, *, quality: str = "fas
     time. ``"fast"`` sets the buffer to ``height`` x ``width``, the shadow map to at most 256 and the
     tessellation to at most 16 slices x 8 stacks (:data:`FAST_SETTINGS`). Multisampling, shadows,
     reflections and the skybox stay on: switching any of those off changed the image more than the
-    threshold (:data:`FAITHFUL_MEAN_ABS_DIFF`). ``"default"`` keeps dm_control's settings, only growing
-    the buffer if the frames would not fit.
+    threshold (:data:`FAITHFUL_MEAN_ABS_DIFF`). ``"aliased"`` is ``"fast"`` without multisampling:
+    faster still, but edges alias and thin parts (cartpole's rail at 64x64) can drop out, about 1 level
+    of 255 from the default on average, above the threshold. ``"default"`` keeps dm_control's settings,
+    only growing the buffer if the frames would not fit.
 
     Call it before the first render; if the physics has rendered already, its rendering contexts are
     freed so that the next render builds them with the new settings. Renders larger than the buffer
@@ -330,7 +332,7 @@ def configure_offscreen(physics, height: int, width: int, *, quality: str = "fas
         physics: a dm_control ``Physics`` (``suite_env.physics``).
         height: frame height in pixels.
         width: frame width in pixels.
-        quality: ``"fast"`` (default) or ``"default"``.
+        quality: ``"fast"`` (default), ``"aliased"`` or ``"default"``.
 
     Returns:
         The values now in ``physics.model.vis``: ``offwidth``, ``offheight``, ``offsamples``,
@@ -345,15 +347,17 @@ def configure_offscreen(physics, height: int, width: int, *, quality: str = "fas
         >>> configure_offscreen(env.physics, 84, 84)["shadowsize"]  # doctest: +SKIP
         256
     """
-    if quality not in ("fast", "default"):
-        raise ValueError(f"quality must be 'fast' or 'default', got {quality!r}")
+    if quality not in ("fast", "aliased", "default"):
+        raise ValueError(f"quality must be 'fast', 'aliased' or 'default', got {quality!r}")
     if int(height) < 1 or int(width) < 1:
         raise ValueError(f"frame size must be positive, got {height}x{width}")
     vis = physics.model.vis
-    if quality == "fast":
+    if quality in ("fast", "aliased"):
         vis.global_.offwidth, vis.global_.offheight = int(width), int(height)
         for name, limit in FAST_SETTINGS.items():
             setattr(vis.quality, name, min(getattr(vis.quality, name), limit))
+        if quality == "aliased":
+            vis.quality.offsamples = 0
     else:
         vis.global_.offwidth = max(vis.global_.offwidth, int(width))
         vis.global_.offheight = max(vis.global_.offheight, int(height))

@@ -25,6 +25,7 @@ from ddpg_trl.config import (
     validate,
 )
 from ddpg_trl.metrics import truncate_metrics
+from ddpg_trl.rendering import RenderBackendError, require_gl_backend
 from ddpg_trl.trainer import DDPGTrainer, NonFiniteError, TrainingInterrupted
 
 RESUME_OVERRIDABLE = ("total_frames", "progress", "threads")  # what may change when a run continues
@@ -40,7 +41,9 @@ def _main(cfg: DictConfig) -> float:
         validate(cfg)
         if cfg.resume != "auto":  # auto with no checkpoint: the run died before its first; start it again
             _refuse_existing_run(run_dir)
-    except ConfigError as err:
+        if cfg.obs != "state" or cfg.trainer.get("video_every"):  # pictures need a working GL backend
+            require_gl_backend()
+    except (ConfigError, RenderBackendError) as err:
         _discard_fresh_run_dir(run_dir)
         sys.exit(f"error: {err}")
     if cfg.resume == "auto" and any((run_dir / name).exists() for name in RUN_FILES):

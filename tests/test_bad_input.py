@@ -116,3 +116,27 @@ def test_every_case_is_in_the_docs_table():
     for case, _, _, _, words in CASES:
         assert f"| {case} |" in table, case
         assert words[0] in table, words[0]
+
+
+def test_pixels_without_a_working_gl_backend_get_one_message_and_no_run_directory(runs, tmp_path):
+    """The table's "pixels with no working GL backend" row: MUJOCO_GL=osmesa on a machine without
+    libOSMesa (skipped where OSMesa is installed, since it then works)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYTHONPATH": str(REPO),
+           "DDPG_TRL_CACHE_DIR": str(tmp_path / "cache")}
+    probe = subprocess.run([sys.executable, "-c", "import ddpg_trl.rendering as r, ddpg_trl; print(r.gl_backend_status())"],
+                           env=env, capture_output=True, text=True)
+    if "'backend': 'osmesa'" in probe.stdout:
+        pytest.skip("OSMesa works on this machine")
+    before = _snapshot(runs)
+    workdir = tmp_path / "work"
+    workdir.mkdir()
+    proc = subprocess.run([sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", "obs=pixels", *TINY],
+                          cwd=workdir, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    assert "MUJOCO_GL=osmesa cannot render here" in proc.stderr and "apt-get install libosmesa6" in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) <= 8, proc.stderr
+    assert _snapshot(runs) == before and not list(workdir.rglob("config.yaml"))

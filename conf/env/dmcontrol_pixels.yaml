@@ -11,6 +11,6 @@ action_repeat: 3          # simulator steps per action (paper 3; task files give
 frame_stack: 3            # frames per observation (paper mode: must equal action_repeat)
 grayscale: false
 state: false              # also keep the low-dimensional features as "observation"
-render_quality: fast      # fast: offscreen buffer and quality settings tuned for CPU rendering
+render_quality: fast      # fast (faithful, tuned for CPU renderers) | aliased (no multisampling) | default
 max_episode_steps: null   # null keeps the suite's time limit (1000 simulator steps)
 device: ${device}
