@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
 
 from ddpg_trl.metrics import MetricsWriter
+from ddpg_trl.networks import share_encoder
 from ddpg_trl.trainer import DDPGTrainer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes never replay the training env's random stream
@@ -51,9 +52,13 @@ def network_observation_spec(env):
 
 
 def build_networks(cfg: DictConfig, env):
-    """Build the actor and critic for ``env`` from ``cfg.network``, in eval mode (ready to act)."""
+    """Build the actor and critic for ``env`` from ``cfg.network``, in eval mode (ready to act); with
+    ``network.shared_encoder`` the actor reads the critic's pixel encoder."""
     specs = dict(observation_spec=network_observation_spec(env), action_spec=env.action_spec)
-    return instantiate(cfg.network.actor)(**specs).eval(), instantiate(cfg.network.critic)(**specs).eval()
+    actor, critic = instantiate(cfg.network.actor)(**specs).eval(), instantiate(cfg.network.critic)(**specs).eval()
+    if cfg.network.get("shared_encoder", False):
+        share_encoder(actor, critic)
+    return actor, critic
 
 
 def parameter_groups(module: torch.nn.Module, decay_biases_and_norms: bool) -> list[dict]:
@@ -94,8 +99,8 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     train_env = make_env(seed=cfg.seed)
     eval_env = make_env(seed=cfg.seed + EVAL_SEED_OFFSET)
 
-    actor, critic = build_networks(cfg, train_env)
-    exploration = instantiate(cfg.exploration)(spec=train_env.action_spec)
+    actor, critic = (net.to(cfg.device) for net in build_networks(cfg, train_env))
+    exploration = instantiate(cfg.exploration)(spec=train_env.action_spec).to(cfg.device)
     policy = TensorDictSequential(actor, exploration)
 
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)

@@ -312,3 +312,33 @@ def make_pixel_critic(
     net = PixelCriticNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
                          action_layer)
     return ValueOperator(net, in_keys=[*keys, "action"])
+
+
+class SharedEncoder(nn.Module):
+    """Another network's encoder, used without training it: its features come out detached and its
+    parameters stay out of this module's ``parameters()`` and ``state_dict()`` (the owner trains and saves
+    them). With the critic as owner this is the shared-encoder scheme of SAC-AE and DrQ."""
+
+    def __init__(self, encoder: PixelEncoder) -> None:
+        super().__init__()
+        self._owner = [encoder]  # in a list, so that nn.Module does not register it
+        self.out_features = encoder.out_features
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self._owner[0](pixels)
+
+
+def share_encoder(actor: TensorDictSequential, critic: ValueOperator) -> None:
+    """Make ``actor`` (from :func:`make_pixel_actor`) read the encoder of ``critic`` (from
+    :func:`make_pixel_critic`): one encoder, trained by the critic's loss only.
+
+    Example:
+        >>> share_encoder(actor, critic)                                             # doctest: +SKIP
+        >>> any(p is q for p in actor.parameters() for q in critic.parameters())     # doctest: +SKIP
+        False
+    """
+    actor_net, critic_net = actor.module[0].module, critic.module
+    if not (isinstance(actor_net, PixelActorNet) and isinstance(critic_net, PixelCriticNet)):
+        raise TypeError("network.shared_encoder needs the pixel networks (network=conv)")
+    actor_net.encoder = SharedEncoder(critic_net.encoder)

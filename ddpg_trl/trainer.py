@@ -73,6 +73,7 @@ class DDPGTrainer:
         video_every: record the first test episode of every ``video_every``-th evaluation (the first one
             included) to ``run_dir/videos/eval_<frames>.mp4`` and the logger; ``0`` records none.
         video_size: height and width of dm_control video frames.
+        device: where the networks live and sampled batches are moved to.
 
     Example:
         >>> trainer = build_trainer(cfg)  # see ddpg_trl.builder   # doctest: +SKIP
@@ -84,7 +85,7 @@ class DDPGTrainer:
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
                  log_every: int = 1000, progress: bool = True, gamma: float = 0.99, video_every: int = 0,
-                 video_size: int = 128) -> None:
+                 video_size: int = 128, device: str = "cpu") -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update
@@ -96,6 +97,7 @@ class DDPGTrainer:
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
         self.progress, self.gamma = progress, gamma
         self.video_every, self.video_size = video_every, video_size
+        self.device = torch.device(device)
         self.evaluations = 0
         self.journal = ReplayJournal(self.run_dir / "replay")
         self.frames = self.updates = self.physics_errors = 0
@@ -133,7 +135,9 @@ class DDPGTrainer:
                 if self.frames >= self.init_random_frames and len(self.buffer) >= self.buffer.batch_size:
                     self._owed_updates += frames * self.utd_ratio
                     while self._owed_updates >= 1:
-                        for name, value in self.update(self.buffer.sample()).items():
+                        # Replay lives on the host (pixel frames would not fit a GPU); batches go to the device.
+                        batch = self.buffer.sample().to(self.device, non_blocking=True)
+                        for name, value in self.update(batch).items():
                             self._losses[name].append(value)
                         self._owed_updates -= 1
 

@@ -7,6 +7,7 @@ strides: [2, 2, 2]
 batch_norm: true
 final_init: 3.0e-4
 critic_action_layer: 1
+shared_encoder: false     # true: one encoder, the critic's, trained by the critic only (SAC-AE, DrQ)
 trunk_features: null      # null: the paper's; a number adds DrQ-v2's Linear-LayerNorm-tanh trunk
 actor:
   _target_: ddpg_trl.networks.make_pixel_actor

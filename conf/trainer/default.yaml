@@ -11,3 +11,4 @@ progress: ${progress}
 gamma: ${loss.gamma}           # discount of the observed returns the critic's estimates are compared with
 video_every: 0             # record a test episode every N evaluations to run_dir/videos (0: never)
 video_size: 128            # dm_control video frames are video_size x video_size
+device: ${device}           # networks and sampled batches
