@@ -4,7 +4,10 @@ Runs `python -m ddpg_trl.train` for each preset on a short budget and reads `tim
 second, one gradient step per step) from the part of the run after the random warm-up. Environment
 frames/s are agent steps/s times the action repeat, the unit pixel-based papers count frames in.
 
-    python benchmarks/pixel_training.py [--frames 1500] [--presets paper_pixels modern_pixels] [--device cpu]
+    python benchmarks/pixel_training.py [--frames N] [--presets paper_pixels modern_pixels] [--device cpu]
+
+The default budget is 1500 agent steps for paper_pixels and 300 for modern_pixels, whose batch-256 84x84
+updates take seconds each on a CPU: that preset is sized for a GPU.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
+DEFAULT_FRAMES = {"paper_pixels": 1500, "modern_pixels": 300}
 
 
 def run(preset: str, frames: int, device: str) -> dict:
@@ -47,11 +51,12 @@ def run(preset: str, frames: int, device: str) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=1500)
+    parser.add_argument("--frames", type=int, default=None, help="agent steps per run (default per preset)")
     parser.add_argument("--presets", nargs="+", default=["paper_pixels", "modern_pixels"])
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
-    results = {preset: run(preset, args.frames, args.device) for preset in args.presets}
+    results = {preset: run(preset, args.frames or DEFAULT_FRAMES.get(preset, 1500), args.device)
+               for preset in args.presets}
     write_result("pixel_training", {
         "task": "cartpole_swingup", "device": args.device, "presets": results,
         "note": "median time/fps over log intervals after the warm-up; one gradient step per agent step"})

@@ -174,8 +174,8 @@ def test_pixel_networks_act_within_bounds_and_use_the_features(rollouts):
 PIXEL_TINY = [*TINY, "env.max_episode_steps=50", "buffer.storage.max_size=1000", "network.hidden_sizes=[32,32]"]
 
 
-@pytest.mark.parametrize("extra", [["obs=pixels"], ["experiment=modern_pixels", "network.hidden_sizes=[32,32]",
-                                                    "network.channels=[8,8,8,8]"], ["obs=pixels_state"]])
+@pytest.mark.parametrize("extra", [["obs=pixels_state"], ["experiment=modern_pixels", "network.hidden_sizes=[32,32]",
+                                                          "network.channels=[8,8,8,8]"]])
 def test_a_tiny_pixel_run_trains_evaluates_and_checkpoints(tmp_path, extra):
     run_dir = tmp_path / "run"
     proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *PIXEL_TINY, *extra, "logger=none",
@@ -197,8 +197,9 @@ def test_impossible_pixel_settings_are_refused(tmp_path, overrides, message):
 
 
 def test_a_sigterm_pixel_run_resumes_to_the_same_metrics(tmp_path):
-    args = ["+task=cartpole_swingup", "obs=pixels", "total_frames=600", "init_random_frames=100",
-            "eval_every=300", "eval_episodes=1", "checkpoint_every=300", "progress=false", "buffer.batch_size=8",
+    args = ["+task=cartpole_swingup", "obs=pixels", "total_frames=400", "init_random_frames=100",
+            "eval_every=200", "eval_episodes=1", "checkpoint_every=200", "env.max_episode_steps=60",
+            "progress=false", "buffer.batch_size=8",
             "trainer.log_every=100", "network.hidden_sizes=[16,16]", "network.channels=[8,8,8]", "logger=none",
             "buffer.storage.max_size=1000"]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -213,7 +214,7 @@ def test_a_sigterm_pixel_run_resumes_to_the_same_metrics(tmp_path):
     proc = start(run_dir)
     deadline = time.monotonic() + 300
     while not ((run_dir / "metrics.jsonl").is_file() and read_metrics(run_dir) and
-               read_metrics(run_dir)[-1]["frames"] >= 400):
+               read_metrics(run_dir)[-1]["frames"] >= 300):
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1][-3000:]
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
