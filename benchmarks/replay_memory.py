@@ -22,9 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from _common import write_result  # noqa: E402
+from _common import write_result
 
-import ddpg_trl  # noqa: E402,F401  (chooses MUJOCO_GL before dm_control imports)
+import ddpg_trl  # noqa: F401  (chooses MUJOCO_GL before dm_control imports)
 
 FRAME_BYTES = 64 * 64 * 3
 
@@ -52,7 +52,11 @@ def main() -> None:
     import torch
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    from ddpg_trl.frame_storage import FrameStackMemmapStorage, FrameStackSampler, FrameStackStorage
+    from ddpg_trl.frame_storage import (
+        FrameStackMemmapStorage,
+        FrameStackSampler,
+        FrameStackStorage,
+    )
 
     torch.set_num_threads(1)
     n = args.transitions

@@ -14,6 +14,8 @@ from __future__ import annotations
 import logging
 
 import torch
+from dm_control.rl.control import PhysicsError
+from dm_control.suite.wrappers import pixels as dm_pixels
 from tensordict import TensorDictBase
 from torchrl.data import Categorical
 from torchrl.envs import (
@@ -29,11 +31,6 @@ from torchrl.envs import (
     StepCounter,
     TransformedEnv,
 )
-
-# After torchrl: dm_control's suite loads the GL libraries, and Mesa's LLVM loaded before triton's (which
-# tensordict imports through torch.compile) crashes the process.
-from dm_control.rl.control import PhysicsError  # noqa: E402
-from dm_control.suite.wrappers import pixels as dm_pixels  # noqa: E402
 
 log = logging.getLogger(__name__)
 

@@ -21,6 +21,10 @@ from __future__ import annotations
 import collections
 
 import numpy as np
+from dm_control import suite
+from dm_control.mujoco import Camera
+from dm_control.suite.wrappers import pixels as dm_pixels
+from dm_env import specs
 from torchrl.envs import (
     CatFrames,
     CatTensors,
@@ -37,12 +41,6 @@ from torchrl.envs import (
 )
 
 from ddpg_trl.envs import PHYSICS_ERROR_KEY, StableDMControlWrapper
-
-# After torchrl (see ddpg_trl.envs): the suite loads the GL libraries.
-from dm_control import suite  # noqa: E402
-from dm_control.mujoco import Camera  # noqa: E402
-from dm_control.suite.wrappers import pixels as dm_pixels  # noqa: E402
-from dm_env import specs  # noqa: E402
 
 PIXELS_KEY = "pixels"
 STACK_MODES = ("paper", "agent")

@@ -14,7 +14,11 @@ from tensordict import TensorDict
 from torchrl.data import TensorDictReplayBuffer
 
 from ddpg_trl.augment import RandomShift
-from ddpg_trl.frame_storage import FrameStackMemmapStorage, FrameStackSampler, FrameStackStorage
+from ddpg_trl.frame_storage import (
+    FrameStackMemmapStorage,
+    FrameStackSampler,
+    FrameStackStorage,
+)
 from ddpg_trl.metrics import read_metrics
 from ddpg_trl.networks import make_pixel_actor, make_pixel_critic
 from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
