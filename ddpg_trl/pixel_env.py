@@ -176,6 +176,7 @@ def make_dmcontrol_pixel_env(
     wrapped = RepeatedPixels(dm_env, repeat=action_repeat, render_every_step=paper, height=render_size,
                              width=render_size, camera_id=camera_id, pixels_only=not state)
     base = StableDMControlWrapper(wrapped, device=device)
+    base.fast_encoding()  # the observation layout never changes: encode numpy to tensors without re-checking
 
     transforms = [InitTracker(), StepCounter(max_steps=max_episode_steps), DoubleToFloat(), RewardSum()]
     features = [k for k in base.observation_spec.keys() if k not in (PIXELS_KEY, PHYSICS_ERROR_KEY)]
