@@ -26,11 +26,15 @@ def machine() -> dict:
     }
 
 
-def write_result(name: str, figures: dict) -> dict:
-    """Write ``benchmarks/results/NAME.json`` and print the same object as the last line."""
+def write_result(name: str, figures: dict, script: str | None = None) -> dict:
+    """Write ``benchmarks/results/NAME.json`` and print the same object as the last line.
+
+    ``script`` names the benchmark script when it is not ``NAME.py`` (a variant's results).
+    """
     result = {
         "benchmark": name,
-        "command": "python " + " ".join(shlex.quote(a) for a in [f"benchmarks/{name}.py", *sys.argv[1:]]),
+        "command": "python " + " ".join(shlex.quote(a) for a in [f"benchmarks/{script or name + '.py'}",
+                                                                  *sys.argv[1:]]),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "machine": machine(),
         **figures,

@@ -5,6 +5,10 @@ Writes benchmarks/results/cartpole_swingup.json with eval-return curves, final r
 return per preset, frames/s, and whether the goal (median final return >= 850 with the better preset) is met.
 
     python benchmarks/cartpole_swingup.py [--frames 100000] [--seeds 0 1 2] [--jobs 2] [--reuse]
+    python benchmarks/cartpole_swingup.py --presets modern --label NAME --overrides KEY=VALUE ...
+
+With ``--label``, the overrides are a variant under trial: its runs go to benchmarks/runs/cartpole_swingup-NAME
+and its figures to benchmarks/results/cartpole_swingup-NAME.json, leaving the preset baseline alone.
 """
 
 from __future__ import annotations
@@ -32,11 +36,12 @@ def _finished(run_dir: Path, frames: int) -> bool:
     return path.is_file() and any(r.get("frames") == frames and "eval/return_mean" in r for r in read_metrics(path))
 
 
-def run_one(preset: str, seed: int, frames: int, eval_every: int, run_root: Path, reuse: bool) -> dict:
+def run_one(preset: str, seed: int, frames: int, eval_every: int, run_root: Path, reuse: bool,
+            overrides: list[str]) -> dict:
     run_dir = run_root / f"{preset}_seed{seed}"
     cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={preset}",
            f"seed={seed}", f"total_frames={frames}", f"eval_every={eval_every}", "eval_episodes=5",
-           f"checkpoint_every={frames}", "logger=none", "progress=false", "threads=1",
+           f"checkpoint_every={frames}", "logger=none", "progress=false", "threads=1", *overrides,
            f"hydra.run.dir={run_dir}"]
     start = time.perf_counter()
     reused = reuse and _finished(run_dir, frames)
@@ -64,12 +69,18 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--reuse", action="store_true",
                         help="keep finished runs already in benchmarks/runs/ instead of training them again")
+    parser.add_argument("--overrides", nargs="*", default=[], help="extra training overrides (a variant)")
+    parser.add_argument("--label", default=None, help="name of the variant; required with --overrides")
     args = parser.parse_args()
-    run_root = REPO / "benchmarks" / "runs" / "cartpole_swingup"
+    if args.overrides and not args.label:
+        parser.error("--overrides needs --label, so that the variant does not overwrite the baseline results")
+    name = f"cartpole_swingup-{args.label}" if args.label else "cartpole_swingup"
+    run_root = REPO / "benchmarks" / "runs" / name
 
     jobs = [(p, s) for s in args.seeds for p in args.presets]
     with ThreadPoolExecutor(args.jobs) as pool:
-        runs = list(pool.map(lambda ps: run_one(*ps, args.frames, args.eval_every, run_root, args.reuse), jobs))
+        runs = list(pool.map(lambda ps: run_one(*ps, args.frames, args.eval_every, run_root, args.reuse,
+                                                args.overrides), jobs))
 
     presets = {}
     for preset in args.presets:
@@ -83,13 +94,14 @@ def main() -> None:
             "wall_s": [r["wall_s"] and round(r["wall_s"], 1) for r in mine],
         }
     best = max(presets, key=lambda p: presets[p]["median_final_return"])
-    write_result("cartpole_swingup", {
+    write_result(name, {
         "task": "cartpole_swingup", "frames": args.frames, "seeds": args.seeds, "parallel_jobs": args.jobs,
+        "overrides": args.overrides,
         "presets": presets, "better_preset": best,
         "median_final_return_best": presets[best]["median_final_return"],
         "goal": f"median final eval return >= {GOAL} with the better preset",
         "goal_met": presets[best]["median_final_return"] >= GOAL,
-    })
+    }, script="cartpole_swingup.py")
 
 
 if __name__ == "__main__":
