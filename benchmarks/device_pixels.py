@@ -13,7 +13,6 @@ Writes benchmarks/results/device_pixels.json and prints it as its last line.
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import statistics
 import subprocess
@@ -23,6 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import write_result
+from omegaconf import OmegaConf
+
+from ddpg_trl.metrics import read_metrics
 
 
 def main() -> None:
@@ -50,9 +52,8 @@ def main() -> None:
         _, stderr = proc.communicate(timeout=120)
         if proc.returncode not in (0, 128 + signal.SIGTERM):
             sys.exit(f"error: the training run failed (exit {proc.returncode}):\n{stderr[-3000:]}")
-        rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-        config = (run_dir / "config.yaml").read_text()
-    repeat = int(next(line.split(":")[1] for line in config.splitlines() if line.strip().startswith("action_repeat:")))
+        rows = read_metrics(run_dir)
+        repeat = OmegaConf.load(run_dir / "config.yaml").env.action_repeat
     fps = [r["time/fps"] for r in rows if "time/fps" in r and r["frames"] > 1500]
     evals = [(r["frames"], round(r["eval/return_mean"], 1)) for r in rows if "eval/return_mean" in r]
     steps = max(r["frames"] for r in rows)

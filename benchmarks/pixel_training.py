@@ -13,7 +13,6 @@ updates take seconds each on a CPU: that preset is sized for a GPU.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -23,6 +22,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import write_result  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from ddpg_trl.metrics import read_metrics  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_FRAMES = {"paper_pixels": 1500, "modern_pixels": 300}
@@ -39,10 +41,9 @@ def run(preset: str, frames: int, device: str) -> dict:
         start = time.perf_counter()
         subprocess.run(cmd, cwd=tmp, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - start
-        rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-        config = (run_dir / "config.yaml").read_text()
+        rows = read_metrics(run_dir)
+        repeat = OmegaConf.load(run_dir / "config.yaml").env.action_repeat
     learning = [r["time/fps"] for r in rows if "time/fps" in r and r["frames"] > warmup + 100]
-    repeat = int(next(line.split(":")[1] for line in config.splitlines() if line.strip().startswith("action_repeat:")))
     fps = statistics.median(learning)
     return {"agent_steps_per_s": round(fps, 1), "env_frames_per_s": round(fps * repeat, 1), "action_repeat": repeat,
             "frames": frames, "warmup_frames": warmup, "wall_s": round(wall, 1),

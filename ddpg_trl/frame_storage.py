@@ -60,6 +60,7 @@ class _FrameStack:
     def set(self, cursor, data: TensorDictBase, *, set_cursor: bool = True):
         if not isinstance(data, TensorDictBase) or data.ndim != 1:
             raise TypeError("FrameStackStorage stores flat batches of transitions (a 1-d TensorDict)")
+        data = data.to(self.device)  # the storage's device (the host for frames), wherever the env put its tensors
         obs = _to_uint8(data.get(self.pixel_key))
         nxt = _to_uint8(data.get(("next", self.pixel_key)))
         obs, nxt = (x.unflatten(-3, (self.frame_stack, -1)) for x in (obs, nxt))  # [B, S, C, H, W]
