@@ -39,7 +39,7 @@ FRAME_END, EPISODE_START = "_frame_end", "_episode_start"
 class _FrameStack:
     """The frame ring and stack bookkeeping shared by the in-memory and memory-mapped storages."""
 
-    def _setup(self, frame_stack: int, stack_mode: str, pixel_key: str, frame_capacity: int | None,
+    def _setup(self, frame_stack: int, stack_mode: str, pixel_key: str, frame_capacity: int,
                frame_storage) -> None:
         if stack_mode not in ("paper", "agent"):
             raise ValueError(f"stack_mode must be 'paper' or 'agent', got {stack_mode!r}")
@@ -81,8 +81,6 @@ class _FrameStack:
         return super().set(cursor, rows, set_cursor=set_cursor)
 
     def _write_frames(self, frames: torch.Tensor) -> None:
-        if self.frame_capacity is None:
-            raise RuntimeError("frame_capacity is unset")
         positions = torch.arange(self._frames_written, self._frames_written + len(frames)) % self.frame_capacity
         self.frames.set(positions, TensorDict({"frame": frames}, batch_size=[len(frames)]))
         self._frames_written += len(frames)
@@ -121,6 +119,8 @@ class _FrameStack:
         rows = super().get(positions)
         end, start = rows.get(FRAME_END), rows.get(EPISODE_START)
         first = int(torch.maximum(end - self.new_frames - self.frame_stack, start).min())
+        # Frames already overwritten belong to rows that are never sampled; they cannot be saved anyway.
+        first = max(first, self._frames_written - self.frame_capacity)
         last = int(end.max())
         frames = self.frames.get(torch.arange(first, last) % self.frame_capacity)["frame"]
         return {"rows": rows.to_dict(), "frames": frames, "first_frame": first}
