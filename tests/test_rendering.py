@@ -89,6 +89,16 @@ def test_fast_setting_cuts_buffer_shadows_and_tessellation_but_keeps_multisampli
     assert physics.render(height=64, width=84, camera_id=0).shape == (64, 84, 3)
 
 
+def test_aliased_quality_also_drops_multisampling_and_stays_close_to_the_default():
+    from dm_control import suite
+
+    settings = configure_offscreen(suite.load("cartpole", "swingup").physics, 64, 64, quality="aliased")
+    assert settings["offsamples"] == 0 and {k: settings[k] for k in FAST_SETTINGS} == FAST_SETTINGS
+    diff = compare_to_default("cartpole", "swingup", height=64, width=64, quality="aliased", states=4)
+    # Aliased edges: more than the faithfulness threshold, still about a level of 255 on average.
+    assert FAITHFUL_MEAN_ABS_DIFF < diff["mean_abs_diff"] < 3, diff
+
+
 def test_default_quality_keeps_dm_control_settings():
     from dm_control import suite
 
