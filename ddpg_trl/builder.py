@@ -32,6 +32,7 @@ from tensordict.nn import TensorDictSequential
 
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
+from ddpg_trl.pixel_env import PIXELS_KEY
 from ddpg_trl.trainer import DDPGTrainer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes never replay the training env's random stream
@@ -48,7 +49,7 @@ def network_observation_spec(env):
     low-dimensional envs, the whole observation spec (``"pixels"``, and ``"observation"`` for pixels +
     features) for pixel envs."""
     spec = env.observation_spec
-    return spec if "pixels" in spec.keys() else spec["observation"]
+    return spec if PIXELS_KEY in spec.keys() else spec["observation"]
 
 
 def build_networks(cfg: DictConfig, env):

@@ -107,21 +107,21 @@ class _FrameStack:
         out.set(("next", self.pixel_key), _to_float(self._gather(end, start)))
         return out
 
+    def _oldest_frame(self, rows: TensorDictBase) -> torch.Tensor:
+        """The first frame number each row's observation stack reads."""
+        return torch.maximum(rows.get(FRAME_END) - self.new_frames - self.frame_stack, rows.get(EPISODE_START))
+
     def valid(self, index: torch.Tensor) -> torch.Tensor:
         """Which stored transitions at ``index`` still have all their frames in the ring."""
-        rows = super().get(index)
-        oldest = torch.maximum(rows.get(FRAME_END) - self.new_frames - self.frame_stack, rows.get(EPISODE_START))
-        return oldest >= self._frames_written - self.frame_capacity
+        return self._oldest_frame(super().get(index)) >= self._frames_written - self.frame_capacity
 
     # -- the replay journal (ddpg_trl.replay_journal) and checkpoints ----------------------------------
     def export_rows(self, positions: torch.Tensor) -> dict:
         """The stored rows at ``positions`` and the frames they use, compactly, for the replay journal."""
         rows = super().get(positions)
-        end, start = rows.get(FRAME_END), rows.get(EPISODE_START)
-        first = int(torch.maximum(end - self.new_frames - self.frame_stack, start).min())
         # Frames already overwritten belong to rows that are never sampled; they cannot be saved anyway.
-        first = max(first, self._frames_written - self.frame_capacity)
-        last = int(end.max())
+        first = max(int(self._oldest_frame(rows).min()), self._frames_written - self.frame_capacity)
+        last = int(rows.get(FRAME_END).max())
         frames = self.frames.get(torch.arange(first, last) % self.frame_capacity)["frame"]
         return {"rows": rows.to_dict(), "frames": frames, "first_frame": first}
 
