@@ -105,6 +105,7 @@ class DDPGTrainer:
         self._owed_updates = 0.0  # fractional updates carried between batches (utd_ratio not an integer)
         self._losses: dict[str, list[float]] = defaultdict(list)  # since the last log event
         self._stop_signal: int | None = None
+        self._saved: tuple[int, Path] | None = None  # (frames, path) of the checkpoint written last
         self.actor.eval()
         self.critic.eval()
 
@@ -166,7 +167,7 @@ class DDPGTrainer:
                     raise TrainingInterrupted(self._stop_signal, self.frames, checkpoint)
             if self.frames != self._last_eval_frames:
                 result = self.evaluate()
-            self.save()
+            self.save()  # a no-op when the last batch ended on a checkpoint boundary
         finally:
             bar.close()
             self.collector.shutdown()
@@ -280,15 +281,21 @@ class DDPGTrainer:
     def save(self) -> Path:
         """Write a checkpoint under ``run_dir/checkpoints`` (and the new transitions to the journal).
 
+        Returns the checkpoint's path; nothing is written when the checkpoint of this frame count exists.
+
         Raises:
             NonFiniteError: if a parameter is NaN or infinite; the last good checkpoint stays the latest.
         """
+        if self._saved is not None and self._saved[0] == self.frames:
+            return self._saved[1]
         for module in (self.actor, self.critic):
             for name, param in module.named_parameters():
                 if not torch.isfinite(param).all():
                     raise NonFiniteError(f"parameter {name} is not finite at frame {self.frames}")
         self.journal.save(self.buffer)
-        return save_checkpoint(self.state_dict(), self.run_dir / "checkpoints", self.frames)
+        path = save_checkpoint(self.state_dict(), self.run_dir / "checkpoints", self.frames)
+        self._saved = (self.frames, path)
+        return path
 
     def _after(self, every: int) -> int:
         """The first multiple of ``every`` past the current frame count."""

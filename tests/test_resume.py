@@ -14,7 +14,7 @@ import torch
 
 from ddpg_trl.checkpoint import load_checkpoint, save_checkpoint
 from ddpg_trl.metrics import read_metrics
-from tests.conftest import REPO, run_module
+from tests.conftest import REPO, build, run_module
 
 # Paper preset (batch norm, OU noise) on small networks; 1000-step episodes, so checkpoints at 800 and
 # 1600 fall inside episodes and the simulator state has to travel with them.
@@ -98,6 +98,18 @@ def test_a_finished_run_extends_with_total_frames(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert read_metrics(run_dir)[-1]["frames"] == 1200
     assert "total_frames: 1200" in (run_dir / "config.yaml").read_text()
+
+
+def test_a_run_ending_on_a_checkpoint_boundary_writes_its_last_checkpoint_once(tmp_path):
+    trainer = build(tmp_path, "total_frames=400", "init_random_frames=200", "collector.frames_per_batch=100",
+                    "eval_every=400", "eval_episodes=1", "checkpoint_every=200", "buffer.batch_size=16")
+    trainer.train()
+    checkpoint = tmp_path / "run" / "checkpoints" / "frames_000000400.pt"
+    written = checkpoint.stat()
+    assert trainer.save() == checkpoint  # the loop's checkpoint at frame 400 is the final one
+    assert (checkpoint.stat().st_ino, checkpoint.stat().st_mtime_ns) == (written.st_ino, written.st_mtime_ns)
+    assert sorted(p.name for p in checkpoint.parent.glob("frames_*.pt")) == ["frames_000000200.pt",
+                                                                            "frames_000000400.pt"]
 
 
 _WRITER = """
