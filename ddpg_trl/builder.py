@@ -29,6 +29,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
+from torchrl.envs import MultiStepTransform
 
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
@@ -111,6 +112,8 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     critic_optimizer = instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all))
 
     buffer = instantiate(cfg.buffer)
+    if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n
+        buffer.append_transform(MultiStepTransform(n_steps=cfg.n_steps, gamma=cfg.loss.gamma))
     collector = instantiate(cfg.collector)(create_env_fn=train_env, policy=policy)
 
     logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None

@@ -53,6 +53,7 @@ class TrainConfig:
     seed: int = 0
     total_frames: int = 1_000_000  # environment steps collected in the whole run
     init_random_frames: int = 5_000  # uniform random actions before the policy acts and learning starts
+    n_steps: int = 1  # n-step returns: rewards of n steps summed before bootstrapping (1: the paper's TD(0))
     eval_every: int = 10_000  # frames between evaluations
     eval_episodes: int = 5  # deterministic episodes per evaluation
     checkpoint_every: int = 50_000  # frames between checkpoints (one is always written at the end)
@@ -119,12 +120,16 @@ def validate(cfg) -> None:
         (cfg.eval_episodes > 0, "eval_episodes must be positive"),
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
         (cfg.threads > 0, "threads must be positive"),
+        (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
     if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
         checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
     if cfg.obs != "state" and cfg.preset == "modern":
         checks.append((False, "experiment=modern is the low-dimensional preset; for pixels use experiment=modern_pixels"))
+    if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):
+        checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
+                              "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))
     tau = OmegaConf.select(cfg, "target_update.tau")
     if tau is not None:
         checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))

@@ -21,6 +21,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from torchrl.data import ReplayBuffer
+from torchrl.envs import MultiStepTransform
 
 
 class ReplayJournal:
@@ -80,11 +81,14 @@ class ReplayJournal:
         buffer._writer.load_state_dict({"_cursor": chunks[0][0] % capacity, "_write_count": chunks[0][0]})
         for start, end, path in chunks:
             chunk = torch.load(path, weights_only=True)
+            positions = torch.arange(start, end) % capacity
+            # Straight into the storage: the rows were saved as stored, after the buffer's extend-time
+            # transforms (n-step returns), which must not run on them twice.
             if hasattr(buffer.storage, "import_rows"):
-                buffer.storage.import_rows(torch.arange(start, end) % capacity, chunk)
-                buffer._writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
+                buffer.storage.import_rows(positions, chunk)
             else:
-                buffer.extend(TensorDict(chunk, batch_size=[end - start]))
+                buffer.storage.set(positions, TensorDict(chunk, batch_size=[end - start]))
+            buffer._writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
 
     def _chunks(self) -> list[tuple[int, int, Path]]:
         if not self.directory.is_dir():
@@ -95,3 +99,29 @@ class ReplayJournal:
             found.append((int(first), int(end), path))
         return sorted(found)
 
+
+
+def _multi_step(buffer: ReplayBuffer) -> MultiStepTransform | None:
+    transform = getattr(buffer, "_transform", None)
+    for t in (transform or ()):
+        if isinstance(t, MultiStepTransform):
+            return t
+    return None
+
+
+def pending_state(buffer: ReplayBuffer) -> dict | None:
+    """The last transitions an n-step transform holds back until their returns are complete (or None).
+
+    They belong in a checkpoint next to the journal: without them a resumed run would join the returns
+    across the restart differently.
+    """
+    multi_step = _multi_step(buffer)
+    held = None if multi_step is None else multi_step._buffer
+    return None if held is None else {"rows": held.to_dict(), "batch_size": list(held.batch_size)}
+
+
+def set_pending_state(buffer: ReplayBuffer, state: dict | None) -> None:
+    """Give ``buffer``'s n-step transform back the transitions :func:`pending_state` saved."""
+    multi_step = _multi_step(buffer)
+    if multi_step is not None:
+        multi_step._buffer = None if state is None else TensorDict(state["rows"], batch_size=state["batch_size"])

@@ -19,7 +19,7 @@ from ddpg_trl.checkpoint import save_checkpoint
 from ddpg_trl.evaluation import q_calibration, run_test_episodes
 from ddpg_trl.loss import module_mode
 from ddpg_trl.metrics import MetricsWriter
-from ddpg_trl.replay_journal import ReplayJournal
+from ddpg_trl.replay_journal import ReplayJournal, pending_state, set_pending_state
 from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
 from ddpg_trl.video import frame_recorder, write_mp4
 
@@ -238,6 +238,7 @@ class DDPGTrainer:
             "exploration": self.exploration.state_dict(),
             "counters": {"frames": self.frames, "updates": self.updates, "physics_errors": self.physics_errors,
                          "replay_written": self.buffer.write_count},
+            "replay_pending": pending_state(self.buffer),  # n-step returns not yet complete
             "loop": {"owed_updates": self._owed_updates, "losses": dict(self._losses),
                      "last_eval_frames": self._last_eval_frames, "last_eval_return": self.last_eval_return,
                      "evaluations": self.evaluations},
@@ -261,6 +262,7 @@ class DDPGTrainer:
         self.frames, self.updates, self.physics_errors = (counters[k] for k in ("frames", "updates",
                                                                                 "physics_errors"))
         self.journal.restore(self.buffer, counters["replay_written"])
+        set_pending_state(self.buffer, state.get("replay_pending"))
         self._owed_updates, self._last_eval_frames = loop["owed_updates"], loop["last_eval_frames"]
         self.last_eval_return, self.evaluations = loop["last_eval_return"], loop["evaluations"]
         self._losses = defaultdict(list, loop["losses"])

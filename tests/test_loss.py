@@ -28,6 +28,33 @@ def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path):
     assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
 
 
+def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_path):
+    trainer = build(tmp_path, "n_steps=3", "env.max_episode_steps=40")
+    env, gamma = trainer.eval_env, 0.99
+    rollout = env.rollout(100, break_when_any_done=False)  # two whole episodes and the start of a third
+    trainer.buffer.extend(rollout)
+    assert len(trainer.buffer) == 97  # the last 3 wait for the rewards that complete their returns
+    stored = trainer.buffer.storage.get(torch.arange(97))
+    reward = rollout["next", "reward"].squeeze(-1)
+    for t in (0, 10, 37, 38, 39, 40):  # inside an episode, and the returns cut short by its end at step 39
+        k = min(3, 40 - t % 40)
+        assert stored["steps_to_next_obs"][t].item() == k
+        expected = sum(gamma ** i * reward[t + i] for i in range(k))
+        assert torch.allclose(stored["next", "reward"][t].squeeze(), expected, atol=1e-6)
+        assert torch.equal(stored["next", "observation"][t], rollout["next", "observation"][t + k - 1])
+
+    batch = trainer.buffer.storage.get(torch.arange(64))
+    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    with module_mode(True, actor, critic):
+        target = loss(batch.clone())["target_value"]
+    with torch.no_grad(), loss.target_actor_network_params.to_module(actor), \
+            loss.target_value_network_params.to_module(critic), module_mode(False, actor, critic):
+        q_next = critic(actor(batch["next"].clone()))["state_action_value"]
+    discount = gamma ** batch["steps_to_next_obs"].float().view_as(batch["next", "reward"])
+    expected = batch["next", "reward"] + discount * (~batch["next", "terminated"]).float() * q_next
+    assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
+
+
 def test_target_pass_never_updates_target_running_statistics(tmp_path):
     trainer = build(tmp_path)  # paper preset: batch norm on
     batch = fill(trainer)

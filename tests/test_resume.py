@@ -88,6 +88,21 @@ def test_sigterm_checkpoints_mid_episode_and_resumes_exactly(tmp_path, uninterru
     assert _comparable(run_dir) == uninterrupted
 
 
+def test_n_step_run_resumes_exactly_with_the_returns_it_held_back(tmp_path):
+    # SIGTERM lands mid-episode, with the last transitions still waiting for their 3-step returns.
+    full = tmp_path / "full"
+    assert _start(full, "n_steps=3", "total_frames=1600").wait(300) == 0
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir, "n_steps=3", "total_frames=1600")
+    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert load_checkpoint(run_dir)["replay_pending"]["batch_size"] == [3]
+    _resume(run_dir)
+    assert _comparable(run_dir) == _comparable(full)
+
+
 def test_a_finished_run_extends_with_total_frames(tmp_path):
     run_dir = tmp_path / "run"
     proc = _start(run_dir, "total_frames=800")
