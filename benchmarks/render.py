@@ -1,20 +1,24 @@
 """Pixel-observation frames/s on cartpole_swingup: dm_control's default rendering, the tuned setting
 (`configure_offscreen(..., quality="fast")`), raw MuJoCo (`mujoco.Renderer` with the same settings) and
-ddpg_trl's pixel env (tuned setting, one reused camera, TorchRL transforms), at 64x64 and 84x84, plus how
-faithful the tuned frames are to the default ones on four domains.
+ddpg_trl's pixel env (tuned setting, TorchRL transforms), at 64x64 and 84x84, plus how faithful the
+tuned frames are to the default ones on four domains.
 
-    python benchmarks/render.py [--rounds 7] [--seconds 0.4] [--sizes 64 84]
+    python benchmarks/render.py [--rounds 5] [--seconds 1.5] [--sizes 64 84]
 
-Every frame is one control step of the dm_control env (`env.step` with a random action: one 10 ms
-physics step for cartpole, plus observation and reward) followed by one render from camera 0, for all
-three variants alike. The variants run in alternating chunks (default, tuned, raw, default, ...) and
-the medians are reported, because the machine is shared. Writes benchmarks/results/render.json.
+Every frame is one control step of the dm_control env (a random action: one 10 ms physics step for
+cartpole, plus observation and reward) followed by one render from camera 0, for all variants alike.
+Each measurement is a fresh process running one variant alone, because OpenGL contexts in one process
+slow each other down when rendering takes turns between them (a training run renders with one). The
+variants take turns over several rounds (default, tuned, raw, env, ..., default, ...) and the medians
+are reported, because the machine is shared. Writes benchmarks/results/render.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -36,26 +40,35 @@ from ddpg_trl.rendering import (  # noqa: E402
 DOMAINS = [("cartpole", "swingup", 0), ("cheetah", "run", 0), ("walker", "walk", 0), ("quadruped", "walk", 2)]
 
 
-def make_env_variant(size: int, quality: str = "fast"):
-    """One step of ddpg_trl's pixel env (agent stacking, action repeat 1: one render per step), with
-    TorchRL's transforms, CatFrames and episode bookkeeping included."""
+def make_env_variant(size: int, quality: str = "fast", paper: bool = False):
+    """One step of ddpg_trl's pixel env, with TorchRL's transforms and episode bookkeeping included:
+    agent stacking at action repeat 1 (one control step and one render per step, so TorchRL's per-step
+    work falls on every frame), or with ``paper`` the paper's setting (``obs=pixels``: three control
+    steps and three renders per step)."""
+    import torch
+
     from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
 
-    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=size, stack_mode="agent", action_repeat=1, seed=0,
-                                   render_quality=quality)
-    state = {"td": env.reset()}
+    repeat = 3 if paper else 1
+    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=size, stack_mode="paper" if paper else "agent",
+                                   action_repeat=repeat, frame_stack=3, seed=0, render_quality=quality)
+    actions = torch.rand(4096, *env.action_spec.shape) * 2 - 1  # drawn ahead, like the others' numpy draws
+    state = {"td": env.reset(), "n": 0}
 
     def frame(with_step: bool = True):
-        _, state["td"] = env.step_and_maybe_reset(env.rand_action(state["td"]))
+        state["td"]["action"] = actions[state["n"] % len(actions)]
+        state["n"] += 1
+        _, state["td"] = env.step_and_maybe_reset(state["td"])
 
     frame.settings = None
+    frame.frames_per_call = repeat
     return frame
 
 
 def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "swingup", camera: int = 0):
     """A callable that does one control step and renders one frame with the named variant."""
     if name.startswith("env"):
-        return make_env_variant(size, "aliased" if name == "env_aliased" else "fast")
+        return make_env_variant(size, "aliased" if name == "env_aliased" else "fast", paper=name == "env_paper")
     import mujoco
     import numpy as np
     from dm_control import suite
@@ -91,37 +104,59 @@ def chunk_fps(frame, seconds: float, **kwargs) -> float:
     while (elapsed := time.perf_counter() - start) < seconds:
         frame(**kwargs)
         n += 1
-    return n / elapsed
+    return n * getattr(frame, "frames_per_call", 1) / elapsed
 
 
-def alternate(frames: dict, rounds: int, seconds: float, **kwargs) -> dict:
-    """Median frames/s of each variant, measured in alternating chunks."""
-    for frame in frames.values():  # the first render builds the GL context
-        for _ in range(3):
-            frame(**kwargs)
-    fps = {name: [] for name in frames}
+def measure_alone(variant: str, size: int, seconds: float, domain: str = "cartpole", task: str = "swingup",
+                  camera: int = 0, with_step: bool = True) -> dict:
+    """Frames/s of one variant in a process of its own (this script with ``--worker``)."""
+    cmd = [sys.executable, __file__, "--worker", variant, "--sizes", str(size), "--seconds", str(seconds),
+           "--domain", domain, "--task", task, "--camera", str(camera)] + ([] if with_step else ["--no-step"])
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def worker(args) -> None:
+    import torch
+
+    torch.set_num_threads(1)  # as training runs (threads=1): torch and llvmpipe's threads share the cores
+    frame = make_variant(args.worker, args.sizes[0], args.domain, args.task, args.camera)
+    for _ in range(20):  # the first renders build the GL context and warm the caches
+        frame(with_step=args.step)
+    print(json.dumps({"fps": chunk_fps(frame, args.seconds, with_step=args.step), "settings": frame.settings}))
+
+
+def alternate(variants: list[str], rounds: int, seconds: float, size: int, **kwargs) -> tuple[dict, dict]:
+    """Median frames/s of each variant (each run alone, taking turns over ``rounds``) and its settings."""
+    fps, settings = {name: [] for name in variants}, {}
     for _ in range(rounds):
-        for name, frame in frames.items():
-            fps[name].append(chunk_fps(frame, seconds, **kwargs))
-    return {name: statistics.median(v) for name, v in fps.items()}
+        for name in variants:
+            out = measure_alone(name, size, seconds, **kwargs)
+            fps[name].append(out["fps"])
+            settings[name] = out["settings"]
+    return {name: statistics.median(v) for name, v in fps.items()}, settings
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=7, help="alternating rounds per size")
-    parser.add_argument("--seconds", type=float, default=0.4, help="length of one variant's chunk")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of turns per size")
+    parser.add_argument("--seconds", type=float, default=1.5, help="length of one measurement")
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 84])
+    parser.add_argument("--worker", help=argparse.SUPPRESS)  # internal: measure this variant alone
+    parser.add_argument("--domain", default="cartpole", help=argparse.SUPPRESS)
+    parser.add_argument("--task", default="swingup", help=argparse.SUPPRESS)
+    parser.add_argument("--camera", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--no-step", dest="step", action="store_false", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        return worker(args)
     backend = require_gl_backend()
-    import torch
-
-    torch.set_num_threads(1)  # as training runs (threads=1): torch and llvmpipe's threads share the cores
     started = time.perf_counter()
 
     by_size = {}
     for size in args.sizes:
-        frames = {name: make_variant(name, size) for name in ("default", "tuned", "raw", "env", "env_aliased")}
-        fps = alternate(frames, args.rounds, args.seconds)
+        fps, settings = alternate(["default", "tuned", "raw", "env", "env_paper", "env_aliased"], args.rounds,
+                                  args.seconds, size)
         by_size[size] = {
             "fps_default": round(fps["default"], 1), "fps_tuned": round(fps["tuned"], 1),
             "fps_raw": round(fps["raw"], 1), "fps_env": round(fps["env"], 1),
@@ -129,9 +164,12 @@ def main() -> None:
             "tuned_over_raw": round(fps["tuned"] / fps["raw"], 2),
             "env_over_default": round(fps["env"] / fps["default"], 2),
             "env_over_raw": round(fps["env"] / fps["raw"], 2),
+            "fps_env_paper": round(fps["env_paper"], 1),
+            "env_paper_over_default": round(fps["env_paper"] / fps["default"], 2),
+            "env_paper_over_raw": round(fps["env_paper"] / fps["raw"], 2),
             "fps_env_aliased": round(fps["env_aliased"], 1),
             "env_aliased_over_default": round(fps["env_aliased"] / fps["default"], 2),
-            "vis_default": frames["default"].settings, "vis_tuned": frames["tuned"].settings,
+            "vis_default": settings["default"], "vis_tuned": settings["tuned"],
         }
 
     # Faithfulness and render-only speed-up (no physics step) of the tuned setting on several domains.
@@ -139,8 +177,8 @@ def main() -> None:
     for domain, task, camera in DOMAINS:
         for size in args.sizes:
             diff = compare_to_default(domain, task, height=size, width=size, camera_id=camera)
-            frames = {name: make_variant(name, size, domain, task, camera) for name in ("default", "tuned")}
-            fps = alternate(frames, 3, args.seconds / 2, with_step=False)
+            fps, _ = alternate(["default", "tuned"], 2, args.seconds / 2, size, domain=domain, task=task,
+                               camera=camera, with_step=False)
             domains[f"{domain}_{task}/{size}x{size}"] = {
                 "camera_id": camera, "mean_abs_diff": round(diff["mean_abs_diff"], 3),
                 "max_channel_shift": round(diff["max_channel_shift"], 3), "faithful": diff["faithful"],
@@ -151,6 +189,10 @@ def main() -> None:
     result = {
         "task": "cartpole_swingup", "camera_id": 0, "gl_backend": backend,
         "per_frame": "one dm_control control step (env.step, random action) + one render",
+        "variants": {"env": "pixel env, agent stacking, action repeat 1: TorchRL's per-step work on every frame",
+                     "env_paper": "pixel env as obs=pixels runs it: paper stacking, 3 control steps and 3 "
+                                  "renders per agent step",
+                     "env_aliased": "as env, render_quality=aliased (no multisampling)"},
         **head,
         "faithfulness": {**{k: v for k, v in domains[f"cartpole_swingup/{args.sizes[0]}x{args.sizes[0]}"].items()
                             if k in ("mean_abs_diff", "max_channel_shift", "faithful")},
@@ -161,9 +203,8 @@ def main() -> None:
         "domains": domains,
         "rounds": args.rounds, "chunk_seconds": args.seconds,
         "wall_s": round(time.perf_counter() - started, 1),
-        "note": ("medians of alternating chunks; the machine was shared with a background job on every core, "
-                 "so absolute frames/s are depressed and noisy: compare the ratios within this run. "
-                 "render_fps_* are render-only (no physics step)."),
+        "note": ("each figure is the median over rounds of one variant measured alone in a fresh process, "
+                 "the variants taking turns; render_fps_* are render-only (no physics step)."),
     }
     write_result("render", result)
 

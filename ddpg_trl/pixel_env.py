@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import collections
 
+import mujoco
 import numpy as np
 from dm_control import suite
-from dm_control.mujoco import Camera
 from dm_control.suite.wrappers import pixels as dm_pixels
 from dm_env import specs
 from torchrl.envs import (
@@ -57,6 +57,11 @@ class RepeatedPixels(dm_pixels.Wrapper):
     times. Rewards of the repeated steps are summed; an episode that ends inside a repeat stops there and
     its missing renderings repeat the last one.
 
+    Frames are drawn by one ``mujoco.Renderer`` on the calling thread, with the model's offscreen
+    settings (see :func:`ddpg_trl.rendering.configure_offscreen`): the same pixels as
+    ``physics.render``, without a new camera and scene per call and without dm_control's hand-off of
+    every OpenGL call to its render thread.
+
     Args:
         env: a dm_control ``control.Environment``.
         repeat: simulator steps per action.
@@ -71,43 +76,60 @@ class RepeatedPixels(dm_pixels.Wrapper):
                  camera_id: int, pixels_only: bool) -> None:
         if repeat < 1:
             raise ValueError(f"action_repeat must be >= 1, got {repeat}")
-        super().__init__(env, pixels_only=pixels_only,
-                         render_kwargs={"height": height, "width": width, "camera_id": camera_id})
+        # The parent's __init__ is skipped: it renders once through physics.render only to learn the frame
+        # shape, which starts dm_control's own GL context and render thread for nothing. These are the
+        # attributes it sets (TorchRL recognises the class, so seeding reaches the inner task).
+        self._env, self._pixels_only, self._observation_key = env, pixels_only, PIXELS_KEY
+        self._render_kwargs = {"height": height, "width": width, "camera_id": camera_id}
+        self._observation_is_dict = True
+        self._observation_spec = collections.OrderedDict() if pixels_only else env.observation_spec().copy()
         self._repeat, self._render_every_step = repeat, render_every_step
         self._frames_per_step = repeat if render_every_step else 1
-        # One camera for the whole run: physics.render() builds a new camera and scene on every call,
-        # which costs about a third of a 64x64 frame on a CPU renderer.
-        self._camera = Camera(env.physics, height=height, width=width, camera_id=camera_id)
+        self._camera_id = camera_id
+        self._renderer = mujoco.Renderer(env.physics.model.ptr, height, width)
         self._observation_spec[PIXELS_KEY] = specs.Array(
             shape=(self._frames_per_step, height, width, 3), dtype=np.uint8, name=PIXELS_KEY)
 
-    def _render(self) -> np.ndarray:
-        return self._camera.render().copy()  # the camera reuses its output buffer
+    def _new_frames(self) -> np.ndarray:
+        # A fresh array per step: TorchRL wraps it without copying, so it must not be reused.
+        return np.empty(self._observation_spec[PIXELS_KEY].shape, dtype=np.uint8)
 
-    def _with_pixels(self, time_step, frames: list[np.ndarray]):
-        frames = frames + [frames[-1]] * (self._frames_per_step - len(frames))
+    def _render(self, out: np.ndarray) -> None:
+        self._renderer.update_scene(self._env.physics.data.ptr, camera=self._camera_id)
+        self._renderer.render(out=out)
+
+    def _with_pixels(self, time_step, frames: np.ndarray, rendered: int):
+        frames[rendered:] = frames[rendered - 1]  # an episode that ended inside the repeat
         if self._pixels_only:
             observation = collections.OrderedDict()
         else:
             observation = collections.OrderedDict(time_step.observation)
-        observation[PIXELS_KEY] = np.stack(frames)
+        observation[PIXELS_KEY] = frames
         return time_step._replace(observation=observation)
 
     def reset(self):
-        return self._with_pixels(self._env.reset(), [self._render()])
+        time_step, frames = self._env.reset(), self._new_frames()
+        self._render(frames[0])
+        return self._with_pixels(time_step, frames, 1)
 
     def step(self, action):
-        frames, reward = [], 0.0
+        frames, rendered, reward = self._new_frames(), 0, 0.0
         for _ in range(self._repeat):
             time_step = self._env.step(action)
             reward += time_step.reward or 0.0
             if self._render_every_step:
-                frames.append(self._render())
+                self._render(frames[rendered])
+                rendered += 1
             if time_step.last():
                 break
         if not self._render_every_step:
-            frames.append(self._render())
-        return self._with_pixels(time_step._replace(reward=reward), frames)
+            self._render(frames[0])
+            rendered = 1
+        return self._with_pixels(time_step._replace(reward=reward), frames, rendered)
+
+    def close(self) -> None:
+        self._renderer.close()
+        self._env.close()
 
 
 def make_dmcontrol_pixel_env(
