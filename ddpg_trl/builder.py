@@ -29,10 +29,10 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
-from torchrl.envs import MultiStepTransform
 
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
+from ddpg_trl.nstep import NStepReturns
 from ddpg_trl.pixel_env import PIXELS_KEY
 from ddpg_trl.trainer import DDPGTrainer
 
@@ -113,7 +113,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
 
     buffer = instantiate(cfg.buffer)
     if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n
-        buffer.append_transform(MultiStepTransform(n_steps=cfg.n_steps, gamma=cfg.loss.gamma))
+        buffer.append_transform(NStepReturns(n_steps=cfg.n_steps, gamma=cfg.loss.gamma))
     collector = instantiate(cfg.collector)(create_env_fn=train_env, policy=policy)
 
     logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None

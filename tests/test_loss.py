@@ -55,6 +55,22 @@ def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_p
     assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
 
 
+def test_n_step_returns_that_reach_a_terminal_state_do_not_bootstrap(tmp_path):
+    trainer = build(tmp_path, "n_steps=3", task="inverted_pendulum")
+    rollout = trainer.eval_env.rollout(200, break_when_any_done=False)  # a random policy falls within steps
+    trainer.buffer.extend(rollout)
+    stored = trainer.buffer.storage.get(torch.arange(len(trainer.buffer)))
+    terminal = rollout["next", "terminated"].squeeze(-1)
+    ends = terminal.nonzero().squeeze(-1)
+    assert len(ends) >= 2
+    for t in range(len(trainer.buffer)):
+        k = stored["steps_to_next_obs"][t].item()
+        # the flag is the one of the window's last step: set exactly when the window ends in a fall
+        assert stored["next", "terminated"][t].item() == terminal[t + k - 1].item()
+    end = ends[1].item()
+    assert stored["next", "terminated"][end - 2].item() and stored["steps_to_next_obs"][end - 2].item() == 3
+
+
 def test_target_pass_never_updates_target_running_statistics(tmp_path):
     trainer = build(tmp_path)  # paper preset: batch norm on
     batch = fill(trainer)
