@@ -100,7 +100,6 @@ class ReplayJournal:
         return sorted(found)
 
 
-
 def _multi_step(buffer: ReplayBuffer) -> MultiStepTransform | None:
     transform = getattr(buffer, "_transform", None)
     for t in (transform or ()):
