@@ -165,7 +165,8 @@ def make_dmcontrol_pixel_env(
         grayscale: observe luminance only (1 channel per frame).
         state: keep the low-dimensional features as ``"observation"`` (pixels + features).
         render_quality: ``"fast"`` (offscreen buffer sized to the frame, see
-            :func:`ddpg_trl.rendering.configure_offscreen`) or ``"default"`` (dm_control's settings).
+            :func:`ddpg_trl.rendering.configure_offscreen`), ``"aliased"`` (``"fast"`` without
+            multisampling) or ``"default"`` (dm_control's settings).
         max_episode_steps: optional cap on agent steps per episode; ``None`` keeps the suite's limit
             (1000 simulator steps, i.e. ``1000 / action_repeat`` agent steps).
         seed: environment seed; ``None`` leaves it unseeded.
