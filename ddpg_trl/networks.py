@@ -33,12 +33,22 @@ class BatchNorm(nn.BatchNorm1d):
         return super().forward(x.reshape(-1, x.shape[-1])).reshape(*lead, x.shape[-1])
 
 
+def _hidden_norm(hidden_sizes: Sequence[int], batch_norm: bool, layer_norm: bool) -> dict:
+    """TorchRL ``MLP`` keyword arguments putting BN or LayerNorm after each hidden Linear (or neither)."""
+    if batch_norm and layer_norm:
+        raise ValueError("batch_norm and layer_norm are exclusive: switch one of them off")
+    if batch_norm:
+        return dict(norm_class=BatchNorm, norm_kwargs=[{"num_features": h} for h in hidden_sizes])
+    if layer_norm:
+        return dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": h} for h in hidden_sizes])
+    return {}
+
+
 def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch_norm: bool,
-         final_init: float) -> nn.Sequential:
-    """Input BN (optional), then TorchRL's MLP with BN after each hidden Linear, ReLU activations."""
-    norm = dict(norm_class=BatchNorm, norm_kwargs=[{"num_features": h} for h in hidden_sizes]) if batch_norm else {}
+         final_init: float, layer_norm: bool = False) -> nn.Sequential:
+    """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU."""
     body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
-               activation_class=nn.ReLU, **norm)
+               activation_class=nn.ReLU, **_hidden_norm(hidden_sizes, batch_norm, layer_norm))
     _init_final(body[-1], final_init)
     return nn.Sequential(BatchNorm(in_features), body) if batch_norm else nn.Sequential(body)
 
@@ -55,6 +65,7 @@ def make_actor(
     hidden_sizes: Sequence[int] = (400, 300),
     batch_norm: bool = True,
     final_init: float = 3e-3,
+    layer_norm: bool = False,
 ) -> TensorDictSequential:
     """Deterministic policy mu(s): reads ``"observation"``, writes ``"action"`` within the action bounds.
 
@@ -64,6 +75,8 @@ def make_actor(
         hidden_sizes: widths of the hidden layers. Default ``(400, 300)`` (paper).
         batch_norm: normalise the input and every hidden layer. Default ``True`` (paper).
         final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
+        layer_norm: LayerNorm after every hidden Linear instead of batch normalization (exclusive with
+            ``batch_norm``). Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -73,7 +86,8 @@ def make_actor(
         >>> actor(env.reset())["action"].shape
         torch.Size([1])
     """
-    net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init)
+    net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init,
+               layer_norm)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=["observation"], out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
@@ -91,11 +105,16 @@ class CriticNet(nn.Module):
         final_init: half-width of the uniform init of the output layer.
         action_layer: how many hidden layers see the state alone before the action is concatenated;
             ``0`` concatenates it to the input (CleanRL, SB3), ``1`` to the first hidden layer's output.
+        layer_norm: LayerNorm after every hidden Linear, the joint layers included (exclusive with
+            ``batch_norm``).
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
-                 batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1) -> None:
+                 batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1,
+                 layer_norm: bool = False) -> None:
         super().__init__()
+        if batch_norm and layer_norm:
+            raise ValueError("batch_norm and layer_norm are exclusive: switch one of them off")
         if not 0 <= action_layer < len(hidden_sizes):
             raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
         state_sizes, joint_sizes = hidden_sizes[:action_layer], hidden_sizes[action_layer:]
@@ -103,13 +122,14 @@ class CriticNet(nn.Module):
         width = obs_dim
         for size in state_sizes:
             layers.append(nn.Linear(width, size))
-            if batch_norm:
-                layers.append(BatchNorm(size))
+            if batch_norm or layer_norm:
+                layers.append(BatchNorm(size) if batch_norm else nn.LayerNorm(size))
             layers.append(nn.ReLU())
             width = size
         self.state_layers = nn.Sequential(*layers)
+        # The paper's batch norm stops where the action joins; LayerNorm, being per sample, goes on.
         self.joint_layers = MLP(in_features=width + action_dim, out_features=1, num_cells=list(joint_sizes),
-                                activation_class=nn.ReLU)
+                                activation_class=nn.ReLU, **_hidden_norm(joint_sizes, False, layer_norm))
         _init_final(self.joint_layers[-1], final_init)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -124,6 +144,7 @@ def make_critic(
     batch_norm: bool = True,
     final_init: float = 3e-3,
     action_layer: int = 1,
+    layer_norm: bool = False,
 ) -> ValueOperator:
     """Action-value critic: reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``.
 
@@ -135,6 +156,8 @@ def make_critic(
         final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
         action_layer: number of state-only hidden layers before the action joins. Default ``1`` (paper:
             the action enters at the second hidden layer); ``0`` concatenates it to the input.
+        layer_norm: LayerNorm after every hidden Linear, before and after the action joins (exclusive
+            with ``batch_norm``). Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -145,7 +168,7 @@ def make_critic(
         torch.Size([1])
     """
     net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
-                    action_layer)
+                    action_layer, layer_norm)
     return ValueOperator(net, in_keys=["observation", "action"])
 
 

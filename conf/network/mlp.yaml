@@ -3,12 +3,14 @@ hidden_sizes: [400, 300]
 batch_norm: true          # BN on the state input and hidden layers (actor), before the action (critic)
 final_init: 3.0e-3        # output layers drawn uniformly in [-final_init, final_init]
 critic_action_layer: 1    # state-only hidden layers before the action joins the critic (0: at the input)
+layer_norm: false         # LayerNorm after every hidden Linear of both networks (needs batch_norm=false)
 actor:
   _target_: ddpg_trl.networks.make_actor
   _partial_: true
   hidden_sizes: ${..hidden_sizes}
   batch_norm: ${..batch_norm}
   final_init: ${..final_init}
+  layer_norm: ${..layer_norm}
 critic:
   _target_: ddpg_trl.networks.make_critic
   _partial_: true
@@ -16,3 +18,4 @@ critic:
   batch_norm: ${..batch_norm}
   final_init: ${..final_init}
   action_layer: ${..critic_action_layer}
+  layer_norm: ${..layer_norm}
