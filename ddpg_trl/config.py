@@ -130,6 +130,8 @@ def validate(cfg) -> None:
     if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
                               "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))
+    if OmegaConf.select(cfg, "network.batch_norm") and OmegaConf.select(cfg, "network.layer_norm"):
+        checks.append((False, "network.batch_norm and network.layer_norm are exclusive: set one of them to false"))
     tau = OmegaConf.select(cfg, "target_update.tau")
     if tau is not None:
         checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))

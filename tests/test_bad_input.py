@@ -79,6 +79,8 @@ CASES = [
     ("n-step returns below one step", "train", ["+task=pendulum", "n_steps=0"], None, ["n_steps must be >= 1"]),
     ("n-step returns with the frame buffer", "train", ["+task=cartpole_swingup", "obs=pixels", "n_steps=3"], None,
      ["n_steps=3 needs a buffer of whole transitions"]),
+    ("batch norm and layer norm together", "train", ["+task=pendulum", "network.layer_norm=true"], None,
+     ["network.batch_norm and network.layer_norm are exclusive"]),
     ("run directory exists", "train", ["+task=pendulum", "hydra.run.dir={run}"], None,
      ["already holds a run", "resume="]),
     ("evaluate: no checkpoint given", "evaluate", [], None, ["no checkpoint given", "checkpoint=PATH"]),

@@ -106,3 +106,29 @@ def test_action_can_enter_the_critic_at_the_input():
 def test_critic_action_layer_must_name_a_hidden_layer(cartpole_env):
     with pytest.raises(ValueError, match="action_layer"):
         make_critic(**_specs(cartpole_env), hidden_sizes=(64,), action_layer=1)
+
+
+def test_layer_norm_normalises_every_hidden_layer_of_both_networks(cartpole_env):
+    actor = make_actor(**_specs(cartpole_env), hidden_sizes=(64, 32), batch_norm=False, layer_norm=True)
+    critic = make_critic(**_specs(cartpole_env), hidden_sizes=(64, 32), batch_norm=False, layer_norm=True)
+    widths = lambda m: [x.normalized_shape[0] for x in m.modules() if isinstance(x, nn.LayerNorm)]  # noqa: E731
+    assert widths(actor) == [64, 32] and widths(critic) == [64, 32]  # the critic's joint layer included
+    seen = []
+    linear, norm = critic.module.state_layers[:2]
+    linear.register_forward_hook(lambda module, inputs, output: seen.append(output))
+    norm.register_forward_hook(lambda module, inputs, output: seen.append(output))
+    td = cartpole_env.reset().expand(16).clone()
+    td["observation"] = torch.randn(16, 5) * 100
+    td["action"] = torch.rand(16, 1) * 2 - 1
+    critic(td)
+    pre, post = seen
+    assert pre.std(-1).mean() > 5  # large inputs give a wide pre-activation ...
+    assert torch.allclose(post.mean(-1), torch.zeros(16), atol=1e-4)  # ... which each sample rescales
+    assert torch.allclose(post.std(-1, unbiased=False), torch.ones(16), atol=1e-3)
+
+
+def test_layer_norm_and_batch_norm_are_exclusive(cartpole_env):
+    with pytest.raises(ValueError, match="exclusive"):
+        make_actor(**_specs(cartpole_env), batch_norm=True, layer_norm=True)
+    with pytest.raises(ValueError, match="exclusive"):
+        make_critic(**_specs(cartpole_env), batch_norm=True, layer_norm=True)
