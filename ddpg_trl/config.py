@@ -125,8 +125,9 @@ def validate(cfg) -> None:
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
     if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
         checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
-    if cfg.obs != "state" and cfg.preset == "modern":
-        checks.append((False, "experiment=modern is the low-dimensional preset; for pixels use experiment=modern_pixels"))
+    if cfg.obs != "state" and cfg.preset in ("modern", "modern_ln"):
+        checks.append((False, f"experiment={cfg.preset} is a low-dimensional preset; for pixels use "
+                              "experiment=modern_pixels"))
     if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
                               "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))

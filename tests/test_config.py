@@ -20,7 +20,7 @@ def test_all_documented_tasks_are_shipped():
     assert PAPER_TASKS <= set(TASKS)
 
 
-@pytest.mark.parametrize("experiment", ["paper", "modern"])
+@pytest.mark.parametrize("experiment", ["paper", "modern", "modern_ln"])
 @pytest.mark.parametrize("task", TASKS)
 def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     trainer = build(tmp_path, f"experiment={experiment}", task=task)
@@ -32,6 +32,8 @@ def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     assert env.action_spec.is_in(action)
     has_bn = any(isinstance(m, BatchNorm) for m in trainer.actor.modules())
     assert has_bn == (experiment == "paper")
+    has_ln = any(isinstance(m, torch.nn.LayerNorm) for m in [*trainer.actor.modules(), *trainer.critic.modules()])
+    assert has_ln == (experiment == "modern_ln")
     assert trainer.buffer.batch_size == (64 if experiment == "paper" else 256)
 
 
@@ -40,6 +42,16 @@ def test_modern_preset_values():
     assert list(cfg.network.hidden_sizes) == [256, 256] and cfg.network.batch_norm is False
     assert cfg.target_update.tau == 0.005 and cfg.optim.actor.lr == cfg.optim.critic.lr == 3e-4
     assert cfg.exploration._target_.endswith("AdditiveGaussianModule") and cfg.exploration.std == 0.1
+
+
+def test_modern_ln_preset_is_modern_with_layer_norm():
+    modern = compose_config(["+task=cartpole_swingup", "experiment=modern"])
+    layer_norm = compose_config(["+task=cartpole_swingup", "experiment=modern_ln"])
+    assert layer_norm.network.layer_norm is True and modern.network.layer_norm is False
+    for key in ("network", "optim", "exploration", "buffer", "target_update", "loss"):
+        a, b = modern[key].copy(), layer_norm[key].copy()
+        a.pop("layer_norm", None), b.pop("layer_norm", None)
+        assert a == b, key  # nothing else differs from the modern preset
 
 
 def test_paper_preset_values():

@@ -194,6 +194,7 @@ def test_a_tiny_pixel_run_trains_evaluates_and_checkpoints(tmp_path, extra):
 @pytest.mark.parametrize("overrides, message", [
     (["+task=pendulum", "obs=pixels"], "obs=pixels needs a dm_control task; pendulum is not one"),
     (["+task=cartpole_swingup", "experiment=modern", "obs=pixels"], "for pixels use experiment=modern_pixels"),
+    (["+task=cartpole_swingup", "experiment=modern_ln", "obs=pixels"], "experiment=modern_ln is a low-dimensional"),
 ])
 def test_impossible_pixel_settings_are_refused(tmp_path, overrides, message):
     proc = run_module("ddpg_trl.train", *overrides, *TINY, cwd=tmp_path)
