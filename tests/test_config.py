@@ -4,6 +4,7 @@
 import pytest
 import torch
 from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
 from omegaconf.errors import ConfigKeyError
 
 from ddpg_trl.config import ConfigError, available_tasks, validate
@@ -49,7 +50,7 @@ def test_modern_ln_preset_is_modern_with_layer_norm():
     layer_norm = compose_config(["+task=cartpole_swingup", "experiment=modern_ln"])
     assert layer_norm.network.layer_norm is True and modern.network.layer_norm is False
     for key in ("network", "optim", "exploration", "buffer", "target_update", "loss"):
-        a, b = modern[key].copy(), layer_norm[key].copy()
+        a, b = (OmegaConf.to_container(c[key]) for c in (modern, layer_norm))
         a.pop("layer_norm", None), b.pop("layer_norm", None)
         assert a == b, key  # nothing else differs from the modern preset
 
