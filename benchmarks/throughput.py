@@ -4,7 +4,8 @@ torch thread count, each measured by a real `python -m ddpg_trl.train` run, one 
     python benchmarks/throughput.py [--frames 6000] [--threads 1 2]
 
 Writes benchmarks/results/throughput.json: per preset and thread count the median `time/fps` after the
-random warm-up, and the ratio of each thread count's frames/s to one thread's, measured in the same run.
+random warm-up, the ratio of each thread count's frames/s to one thread's, and each preset's frames/s as a
+ratio to the modern preset's at the same thread count, all measured in the same run.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=6000)
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--presets", nargs="+", default=["paper", "modern"])
+    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln"])
     args = parser.parse_args()
     results = {}
     for preset in args.presets:
@@ -51,6 +52,10 @@ def main() -> None:
             "fps": {str(t): round(v, 1) for t, v in fps.items()},
             "ratio_to_1_thread": {str(t): round(v / fps[args.threads[0]], 3) for t, v in fps.items()},
         }
+    if "modern" in results:  # what a preset's changes cost, against the preset it is built on
+        base = results["modern"]["fps"]
+        for preset in results:
+            results[preset]["ratio_to_modern"] = {t: round(v / base[t], 3) for t, v in results[preset]["fps"].items()}
     write_result("throughput", {"task": "cartpole_swingup", "frames": args.frames, "presets": results,
                                 "note": "frames/s with one gradient step per frame, learning included"})
 
