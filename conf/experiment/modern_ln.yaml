@@ -1,7 +1,7 @@
 # @package _global_
-# The modern preset with LayerNorm after every hidden Linear of the actor and the critic: each sample's
-# features are rescaled, which keeps the critic's targets from running away between updates. The better
-# of the presets on cartpole_swingup from states (benchmarks/README.md).
+# The modern preset with LayerNorm after every hidden Linear of the actor and the critic. On
+# cartpole_swingup from states it learns much faster than `modern` (median eval return 777 against 619 at
+# 50k steps) but ends a little lower at 100k (839 against 846); see benchmarks/README.md.
 defaults:
   - modern
   - _self_
