@@ -113,17 +113,16 @@ class CriticNet(nn.Module):
                  batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1,
                  layer_norm: bool = False) -> None:
         super().__init__()
-        if batch_norm and layer_norm:
-            raise ValueError("batch_norm and layer_norm are exclusive: switch one of them off")
         if not 0 <= action_layer < len(hidden_sizes):
             raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
         state_sizes, joint_sizes = hidden_sizes[:action_layer], hidden_sizes[action_layer:]
+        state_norm = _hidden_norm(state_sizes, batch_norm, layer_norm)  # refuses both at once
         layers: list[nn.Module] = [BatchNorm(obs_dim)] if batch_norm else []
         width = obs_dim
-        for size in state_sizes:
+        for i, size in enumerate(state_sizes):
             layers.append(nn.Linear(width, size))
-            if batch_norm or layer_norm:
-                layers.append(BatchNorm(size) if batch_norm else nn.LayerNorm(size))
+            if state_norm:
+                layers.append(state_norm["norm_class"](**state_norm["norm_kwargs"][i]))
             layers.append(nn.ReLU())
             width = size
         self.state_layers = nn.Sequential(*layers)
