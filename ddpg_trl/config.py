@@ -139,6 +139,13 @@ def validate(cfg) -> None:
     gamma = OmegaConf.select(cfg, "loss.gamma")
     if gamma is not None:
         checks.append((0 <= gamma <= 1, f"loss.gamma must lie in [0, 1], got {gamma}"))
+    bounds = OmegaConf.select(cfg, "loss.reward_bounds")
+    if bounds is not None:
+        checks.append((len(bounds) == 2 and bounds[0] < bounds[1],
+                       f"loss.reward_bounds must be [low, high] with low < high, got {list(bounds)}"))
+        checks.append((gamma is not None and gamma < 1,
+                       f"loss.reward_bounds bounds the targets by reward / (1 - gamma): it needs loss.gamma < 1, "
+                       f"got {gamma}"))
     for name in ("actor", "critic"):
         lr = OmegaConf.select(cfg, f"optim.{name}.lr")
         if lr is not None:

@@ -9,7 +9,7 @@ eval mode: targets use their own (softly updated) running statistics and leave t
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 from torch import nn
 from torchrl.objectives import DDPGLoss
@@ -42,12 +42,24 @@ def module_mode(training: bool, *modules: nn.Module) -> Iterator[None]:
 
 
 class EvalModeTD0Estimator(TD0Estimator):
-    """TD(0) target ``r + gamma * (1 - terminated) * Q'(s', mu'(s'))`` computed with the networks in eval mode."""
+    """TD(0) target ``r + gamma * (1 - terminated) * Q'(s', mu'(s'))`` computed with the networks in eval mode.
+
+    Args:
+        target_bounds: ``(low, high)`` to clamp every target into, or ``None`` (no clamp).
+        **kwargs: ``TD0Estimator``'s arguments (``gamma``, ``value_network``, ...).
+    """
+
+    def __init__(self, *, target_bounds: tuple[float, float] | None = None, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.target_bounds = target_bounds
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
         with module_mode(False, self.value_network):
-            return super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
-                                          **kwargs)
+            target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
+                                            **kwargs)
+        if self.target_bounds is not None:
+            target = target.clamp(*self.target_bounds)
+        return target
 
 
 def make_ddpg_loss(
@@ -58,6 +70,7 @@ def make_ddpg_loss(
     delay_actor: bool = True,
     delay_value: bool = True,
     loss_function: str = "l2",
+    reward_bounds: Sequence[float] | None = None,
 ) -> DDPGLoss:
     """Build ``DDPGLoss`` with its TD(0) value estimator.
 
@@ -68,6 +81,10 @@ def make_ddpg_loss(
         delay_actor: keep a target copy of the actor. Default ``True`` (paper).
         delay_value: keep a target copy of the critic. Default ``True`` (paper).
         loss_function: critic regression loss, ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
+        reward_bounds: ``(low, high)``, the range every reward lies in (``(0, 1)`` for dm_control). The TD
+            targets are then clamped to ``[low, high] / (1 - gamma)``, the discounted returns such rewards can
+            add up to, so an overestimating target critic cannot push the critic past them. Default ``None``
+            (no clamp, as in the paper).
 
     Example:
         >>> loss = make_ddpg_loss(actor_network=actor, value_network=critic)  # doctest: +SKIP
@@ -76,7 +93,13 @@ def make_ddpg_loss(
     loss = DDPGLoss(actor_network, value_network, loss_function=loss_function, delay_actor=delay_actor,
                     delay_value=delay_value)
     # TorchRL's TD(0) estimator and keys, with the target pass in eval mode.
-    estimator = EvalModeTD0Estimator(gamma=gamma, value_network=loss.actor_critic)
+    target_bounds = None
+    if reward_bounds is not None:
+        low, high = (float(b) for b in reward_bounds)
+        if not low < high:
+            raise ValueError(f"loss.reward_bounds must be [low, high] with low < high, got {list(reward_bounds)}")
+        target_bounds = (low / (1 - gamma), high / (1 - gamma))
+    estimator = EvalModeTD0Estimator(gamma=gamma, value_network=loss.actor_critic, target_bounds=target_bounds)
     keys = loss.tensor_keys
     estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
                        terminated=keys.terminated)

@@ -28,6 +28,19 @@ def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path):
     assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
 
 
+def test_reward_bounds_clamp_td_targets_to_the_attainable_discounted_returns(tmp_path):
+    free = build(tmp_path / "free")
+    clamped = build(tmp_path / "clamped", "loss.reward_bounds=[0,0.005]")  # targets within [0, 0.5]
+    clamped.loss.load_state_dict(free.loss.state_dict())  # same online and target weights
+    batch = fill(free)
+    batch["next", "reward"] = torch.linspace(-2.0, 2.0, batch.shape[0]).unsqueeze(-1)
+    with module_mode(True, free.actor, free.critic, clamped.actor, clamped.critic):
+        unclamped = free.loss(batch.clone())["target_value"]
+        target = clamped.loss(batch.clone())["target_value"]
+    assert unclamped.min() < 0 and unclamped.max() > 0.5  # targets beyond both bounds
+    assert torch.allclose(target, unclamped.clamp(0.0, 0.005 / (1 - 0.99)))
+
+
 def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_path):
     trainer = build(tmp_path, "n_steps=3", "env.max_episode_steps=40")
     env, gamma = trainer.eval_env, 0.99

@@ -5,3 +5,4 @@ gamma: 0.99
 delay_actor: true
 delay_value: true
 loss_function: l2
+reward_bounds: null       # [low, high] of every reward: clamp TD targets to [low, high] / (1 - gamma)
