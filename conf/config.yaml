@@ -16,6 +16,7 @@ defaults:
   - experiment: paper
   - override hydra/launcher: local   # joblib, jobs sized to the cores (conf/hydra/launcher/local.yaml)
 
+reward_range: [0.0, 1.0]   # every dm_control task's rewards lie in [0, 1]; Gymnasium task files set theirs
 seed: 0
 total_frames: 1_000_000
 init_random_frames: 5_000

@@ -47,6 +47,7 @@ class TrainConfig:
     """Top-level keys of a training run: the documented, stable command-line surface."""
 
     task_name: Optional[str] = None  # set by the task file; None means no task was chosen
+    reward_range: Optional[list[float]] = None  # [low, high] of the task's every reward; null where unbounded
     preset: str = "paper"  # set by the experiment file: the name reports group runs by
     ablation: str = "none"  # set by an ablation file (+ablation=NAME)
     obs: str = "state"  # set by the obs file: state, pixels or pixels_state

@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 import torch
 from torchrl.collectors import Collector
+from hydra.utils import instantiate
 from torchrl.envs.utils import step_mdp
 
+from ddpg_trl.config import available_tasks
 from ddpg_trl.envs import make_dmcontrol_env, make_gym_env
+from tests.conftest import compose_config
 
 
 @pytest.mark.parametrize(
@@ -98,3 +101,17 @@ def test_collector_batches_carry_physics_error():
     # The collector reset the env: the rest of the batch is a clean episode.
     assert not second["next", "physics_error"][1:].any() and second["is_init"][1].item()
     assert not third["next", "physics_error"].any()
+
+
+@pytest.mark.parametrize("task", available_tasks())
+def test_rewards_lie_in_the_task_files_reward_range(task):
+    cfg = compose_config([f"+task={task}"])
+    is_dmcontrol = cfg.env._target_.endswith("make_dmcontrol_env")
+    if is_dmcontrol:
+        assert list(cfg.reward_range) == [0.0, 1.0]
+    if cfg.reward_range is None:
+        pytest.skip(f"{task}: rewards are unbounded")
+    env = instantiate(cfg.env)(seed=0)
+    rewards = env.rollout(300, break_when_any_done=False)["next", "reward"]  # random actions, over resets
+    low, high = cfg.reward_range
+    assert low <= rewards.min().item() and rewards.max().item() <= high

@@ -4,4 +4,5 @@ defaults:
 task_name: halfcheetah
 env:
   env_name: HalfCheetah-v5
+reward_range: null                # unbounded
 total_frames: 1_000_000

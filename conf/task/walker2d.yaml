@@ -4,4 +4,5 @@ defaults:
 task_name: walker2d
 env:
   env_name: Walker2d-v5
+reward_range: null                # unbounded
 total_frames: 1_000_000
