@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-from torchrl.collectors import Collector
 from hydra.utils import instantiate
+from torchrl.collectors import Collector
 from torchrl.envs.utils import step_mdp
 
 from ddpg_trl.config import available_tasks
@@ -106,8 +106,7 @@ def test_collector_batches_carry_physics_error():
 @pytest.mark.parametrize("task", available_tasks())
 def test_rewards_lie_in_the_task_files_reward_range(task):
     cfg = compose_config([f"+task={task}"])
-    is_dmcontrol = cfg.env._target_.endswith("make_dmcontrol_env")
-    if is_dmcontrol:
+    if cfg.env._target_.endswith("make_dmcontrol_env"):
         assert list(cfg.reward_range) == [0.0, 1.0]
     if cfg.reward_range is None:
         pytest.skip(f"{task}: rewards are unbounded")
