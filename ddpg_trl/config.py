@@ -142,11 +142,12 @@ def validate(cfg) -> None:
         checks.append((0 <= gamma <= 1, f"loss.gamma must lie in [0, 1], got {gamma}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
-        checks.append((len(bounds) == 2 and bounds[0] < bounds[1],
-                       f"loss.reward_bounds must be [low, high] with low < high, got {list(bounds)}"))
-        checks.append((gamma is not None and gamma < 1,
-                       f"loss.reward_bounds bounds the targets by reward / (1 - gamma): it needs loss.gamma < 1, "
-                       f"got {gamma}"))
+        from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set
+
+        try:
+            discounted_bounds(list(bounds), gamma)
+        except ValueError as err:
+            checks.append((False, str(err)))
     for name in ("actor", "critic"):
         lr = OmegaConf.select(cfg, f"optim.{name}.lr")
         if lr is not None:

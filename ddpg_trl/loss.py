@@ -62,6 +62,29 @@ class EvalModeTD0Estimator(TD0Estimator):
         return target
 
 
+def discounted_bounds(reward_bounds: Sequence[float], gamma: float | None) -> tuple[float, float]:
+    """The range of discounted returns that rewards within ``reward_bounds`` can add up to.
+
+    Args:
+        reward_bounds: ``[low, high]``, the range every reward lies in.
+        gamma: discount factor, below 1 (``None``, a loss without one, is refused).
+
+    Raises:
+        ValueError: naming ``loss.reward_bounds`` when the bounds or ``gamma`` cannot give a range.
+
+    Example:
+        >>> [round(b, 6) for b in discounted_bounds([0, 1], 0.99)]
+        [0.0, 100.0]
+    """
+    if len(reward_bounds) != 2 or not reward_bounds[0] < reward_bounds[1]:
+        raise ValueError(f"loss.reward_bounds must be [low, high] with low < high, got {list(reward_bounds)}")
+    if gamma is None or not gamma < 1:
+        raise ValueError(f"loss.reward_bounds bounds the targets by reward / (1 - gamma): it needs loss.gamma < 1, "
+                         f"got {gamma}")
+    low, high = (float(b) for b in reward_bounds)
+    return low / (1 - gamma), high / (1 - gamma)
+
+
 def make_ddpg_loss(
     *,
     actor_network: nn.Module,
@@ -93,12 +116,7 @@ def make_ddpg_loss(
     loss = DDPGLoss(actor_network, value_network, loss_function=loss_function, delay_actor=delay_actor,
                     delay_value=delay_value)
     # TorchRL's TD(0) estimator and keys, with the target pass in eval mode.
-    target_bounds = None
-    if reward_bounds is not None:
-        low, high = (float(b) for b in reward_bounds)
-        if not low < high:
-            raise ValueError(f"loss.reward_bounds must be [low, high] with low < high, got {list(reward_bounds)}")
-        target_bounds = (low / (1 - gamma), high / (1 - gamma))
+    target_bounds = None if reward_bounds is None else discounted_bounds(reward_bounds, gamma)
     estimator = EvalModeTD0Estimator(gamma=gamma, value_network=loss.actor_critic, target_bounds=target_bounds)
     keys = loss.tensor_keys
     estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
