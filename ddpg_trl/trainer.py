@@ -67,6 +67,8 @@ class DDPGTrainer:
         eval_episodes: episodes per evaluation.
         checkpoint_every: frames between checkpoints.
         utd_ratio: gradient updates per collected frame (1.0: one update per environment step, paper).
+        final_lr_scale: both learning rates fall linearly, from their configured values at the first
+            update to this fraction of them at ``total_frames`` (1.0: constant, paper).
         log_every: frames between logged loss averages.
         progress: show a tqdm progress bar.
         gamma: discount of the observed returns that the critic's estimates are compared with.
@@ -84,7 +86,7 @@ class DDPGTrainer:
                  loss, target_update, actor_optimizer, critic_optimizer, eval_env, metrics: MetricsWriter,
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
-                 log_every: int = 1000, progress: bool = True, gamma: float = 0.99, video_every: int = 0,
+                 final_lr_scale: float = 1.0, log_every: int = 1000, progress: bool = True, gamma: float = 0.99, video_every: int = 0,
                  video_size: int = 128, device: str = "cpu") -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
@@ -95,6 +97,7 @@ class DDPGTrainer:
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
+        self.final_lr_scale = final_lr_scale
         self.progress, self.gamma = progress, gamma
         self.video_every, self.video_size = video_every, video_size
         self.device = torch.device(device)
@@ -192,12 +195,24 @@ class DDPGTrainer:
         self.actor_optimizer.zero_grad(set_to_none=True)
         self.critic_optimizer.zero_grad(set_to_none=True)
         (out["loss_value"] + out["loss_actor"]).backward()
+        if self.final_lr_scale != 1.0:
+            self._anneal_learning_rates()
         self.critic_optimizer.step()
         self.actor_optimizer.step()
         if self.target_update is not None:  # None: no target networks (an ablation)
             self.target_update.step()
         self.updates += 1
         return {**values, "train/q_mean": out["pred_value"].mean().item()}
+
+    def _anneal_learning_rates(self) -> None:
+        # A function of the frame count alone, so a resumed run continues the same schedule. The configured
+        # rate is kept in each group's "initial_lr" (torch's own schedulers use that key too).
+        span = max(self.total_frames - self.init_random_frames, 1)
+        progress = min(max(self.frames - self.init_random_frames, 0) / span, 1.0)
+        scale = 1.0 - (1.0 - self.final_lr_scale) * progress
+        for optimizer in (self.actor_optimizer, self.critic_optimizer):
+            for group in optimizer.param_groups:
+                group["lr"] = group.setdefault("initial_lr", group["lr"]) * scale
 
     def evaluate(self) -> dict[str, float]:
         """Run the test episodes now; log ``eval/return_mean``, ``eval/return_std`` and the critic's

@@ -6,6 +6,7 @@ eval_every: ${eval_every}
 eval_episodes: ${eval_episodes}
 checkpoint_every: ${checkpoint_every}
 utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
+final_lr_scale: ${optim.final_lr_scale}
 log_every: 1000           # frames between logged loss averages and frames/s
 progress: ${progress}
 gamma: ${loss.gamma}           # discount of the observed returns the critic's estimates are compared with
