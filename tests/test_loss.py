@@ -154,6 +154,33 @@ def test_update_reports_finite_losses(tmp_path):
     assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
 
 
+def test_learning_rates_fall_linearly_to_final_lr_scale_by_total_frames(tmp_path):
+    trainer = build(tmp_path, "experiment=modern", "total_frames=1000", "init_random_frames=200",
+                    "optim.final_lr_scale=0.1", task="pendulum")
+    batch = fill(trainer)
+    rates = {}
+    for frames in (200, 600, 1000, 3000):  # start of learning, halfway, the end, past the end (extended run)
+        trainer.frames = frames
+        trainer.update(batch)
+        rates[frames] = [g["lr"] for opt in (trainer.actor_optimizer, trainer.critic_optimizer)
+                         for g in opt.param_groups]
+    assert rates[200] == pytest.approx([3e-4] * len(rates[200]))
+    assert rates[600] == pytest.approx([3e-4 * 0.55] * len(rates[200]))
+    assert rates[1000] == pytest.approx([3e-5] * len(rates[200])) == rates[3000]
+
+
+def test_a_learning_rate_scaled_to_zero_stops_learning(tmp_path):
+    trainer = build(tmp_path, "total_frames=1000", "init_random_frames=200", "optim.final_lr_scale=0")
+    batch = fill(trainer)
+    trainer.frames = 1000
+    before = [p.clone() for p in trainer.actor.parameters()]
+    trainer.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(before, trainer.actor.parameters()))
+    trainer.frames = 600
+    trainer.update(batch)
+    assert not all(torch.equal(a, b) for a, b in zip(before, trainer.actor.parameters()))
+
+
 def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
     trainer = build(tmp_path)  # paper: weight decay 1e-2 on the critic, none on the actor
     decayed, free = trainer.critic_optimizer.param_groups
