@@ -1,4 +1,4 @@
-"""Learning benchmark: cartpole_swingup from states, presets paper, modern and modern_ln, several seeds.
+"""Learning benchmark: cartpole_swingup from states, presets paper, modern, modern_ln and modern_plus, several seeds.
 
 Each run is a real `python -m ddpg_trl.train` process; runs go in parallel (one torch thread each).
 Writes benchmarks/results/cartpole_swingup.json with eval-return curves, final returns, the median final
@@ -65,7 +65,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100_000)
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln"])
+    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln", "modern_plus"])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--reuse", action="store_true",
                         help="keep finished runs already in benchmarks/runs/ instead of training them again")

@@ -43,7 +43,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=6000)
     parser.add_argument("--warmup", type=int, default=1000)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln"])
+    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln", "modern_plus"])
     args = parser.parse_args()
     results = {}
     for preset in args.presets:

@@ -126,7 +126,7 @@ def validate(cfg) -> None:
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
     if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
         checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
-    if cfg.obs != "state" and cfg.preset in ("modern", "modern_ln"):
+    if cfg.obs != "state" and cfg.preset in ("modern", "modern_ln", "modern_plus"):
         checks.append((False, f"experiment={cfg.preset} is a low-dimensional preset; for pixels use "
                               "experiment=modern_pixels"))
     if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):

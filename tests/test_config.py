@@ -21,7 +21,7 @@ def test_all_documented_tasks_are_shipped():
     assert PAPER_TASKS <= set(TASKS)
 
 
-@pytest.mark.parametrize("experiment", ["paper", "modern", "modern_ln"])
+@pytest.mark.parametrize("experiment", ["paper", "modern", "modern_ln", "modern_plus"])
 @pytest.mark.parametrize("task", TASKS)
 def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     trainer = build(tmp_path, f"experiment={experiment}", task=task)
@@ -34,7 +34,12 @@ def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     has_bn = any(isinstance(m, BatchNorm) for m in trainer.actor.modules())
     assert has_bn == (experiment == "paper")
     has_ln = any(isinstance(m, torch.nn.LayerNorm) for m in [*trainer.actor.modules(), *trainer.critic.modules()])
-    assert has_ln == (experiment == "modern_ln")
+    assert has_ln == (experiment in ("modern_ln", "modern_plus"))
+    reward_range = compose_config([f"+task={task}"]).reward_range
+    bounded = experiment == "modern_plus" and reward_range is not None
+    expected = pytest.approx([r / (1 - 0.99) for r in reward_range]) if bounded else None
+    bounds = trainer.loss.value_estimator.target_bounds
+    assert (None if bounds is None else list(bounds)) == expected
     assert trainer.buffer.batch_size == (64 if experiment == "paper" else 256)
 
 
@@ -53,6 +58,17 @@ def test_modern_ln_preset_is_modern_with_layer_norm():
         a, b = (OmegaConf.to_container(c[key]) for c in (modern, layer_norm))
         a.pop("layer_norm", None), b.pop("layer_norm", None)
         assert a == b, key  # nothing else differs from the modern preset
+
+
+def test_modern_plus_preset_is_modern_ln_with_bounded_targets_and_decaying_learning_rates():
+    # The benchmark's modern_plus figures were measured with exactly these overrides on modern_ln.
+    plus = OmegaConf.to_container(compose_config(["+task=cartpole_swingup", "experiment=modern_plus"]),
+                                  resolve=True)
+    by_hand = OmegaConf.to_container(compose_config(["+task=cartpole_swingup", "experiment=modern_ln",
+                                                     "loss.reward_bounds=[0,1]", "optim.final_lr_scale=0"]),
+                                     resolve=True)
+    assert plus.pop("preset") == "modern_plus" and by_hand.pop("preset") == "modern_ln"
+    assert plus == by_hand
 
 
 def test_paper_preset_values():
