@@ -6,7 +6,7 @@ eval_every: ${eval_every}
 eval_episodes: ${eval_episodes}
 checkpoint_every: ${checkpoint_every}
 utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
-final_lr_scale: ${optim.final_lr_scale}
+final_lr_scale: ${oc.select:optim.final_lr_scale,1.0}  # an optim group of your own may leave it out
 log_every: 1000           # frames between logged loss averages and frames/s
 progress: ${progress}
 gamma: ${loss.gamma}           # discount of the observed returns the critic's estimates are compared with
