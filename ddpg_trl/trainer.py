@@ -86,8 +86,8 @@ class DDPGTrainer:
                  loss, target_update, actor_optimizer, critic_optimizer, eval_env, metrics: MetricsWriter,
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
-                 final_lr_scale: float = 1.0, log_every: int = 1000, progress: bool = True, gamma: float = 0.99, video_every: int = 0,
-                 video_size: int = 128, device: str = "cpu") -> None:
+                 final_lr_scale: float = 1.0, log_every: int = 1000, progress: bool = True, gamma: float = 0.99,
+                 video_every: int = 0, video_size: int = 128, device: str = "cpu") -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update

@@ -1,5 +1,5 @@
 # Adam for both networks; L2 weight decay on the critic only (paper).
-final_lr_scale: 1.0       # learning rates fall linearly to this fraction of their values by total_frames (1: constant, paper)
+final_lr_scale: 1.0       # rates fall linearly to this fraction by total_frames (1: constant, paper)
 decay_biases_and_norms: false   # weight decay on weight matrices only, not on biases and batch-norm affine
 actor:
   _target_: torch.optim.Adam
