@@ -35,7 +35,7 @@ def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     assert has_bn == (experiment == "paper")
     has_ln = any(isinstance(m, torch.nn.LayerNorm) for m in [*trainer.actor.modules(), *trainer.critic.modules()])
     assert has_ln == (experiment in ("modern_ln", "modern_plus"))
-    reward_range = compose_config([f"+task={task}"]).reward_range
+    reward_range = trainer.config["reward_range"]  # the task's own, as the run recorded it
     bounded = experiment == "modern_plus" and reward_range is not None
     expected = pytest.approx([r / (1 - 0.99) for r in reward_range]) if bounded else None
     bounds = trainer.loss.value_estimator.target_bounds
