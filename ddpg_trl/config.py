@@ -148,9 +148,10 @@ def validate(cfg) -> None:
             discounted_bounds(list(bounds), gamma)
         except ValueError as err:
             checks.append((False, str(err)))
-    scale = OmegaConf.select(cfg, "optim.final_lr_scale")
-    if scale is not None:
-        checks.append((0 <= scale <= 1, f"optim.final_lr_scale must lie in [0, 1], got {scale}"))
+    for key in ("optim.final_lr_scale", "trainer.final_lr_scale"):  # the trainer's may be set on its own
+        scale = OmegaConf.select(cfg, key)
+        if scale is not None:
+            checks.append((0 <= scale <= 1, f"{key} must lie in [0, 1], got {scale}"))
     for name in ("actor", "critic"):
         lr = OmegaConf.select(cfg, f"optim.{name}.lr")
         if lr is not None:

@@ -76,6 +76,8 @@ CASES = [
      ["optim.critic.lr must be positive"]),
     ("learning-rate scale above one", "train", ["+task=pendulum", "optim.final_lr_scale=2"], None,
      ["optim.final_lr_scale must lie in [0, 1]"]),
+    ("trainer's learning-rate scale below zero", "train", ["+task=pendulum", "trainer.final_lr_scale=-1"], None,
+     ["trainer.final_lr_scale must lie in [0, 1]"]),
     ("batch larger than the buffer", "train", ["+task=pendulum", "buffer.batch_size=2000",
                                                "buffer.storage.max_size=1000"], None,
      ["buffer.batch_size (2000) exceeds buffer.storage.max_size (1000)"]),
