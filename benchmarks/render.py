@@ -3,6 +3,10 @@
 ddpg_trl's pixel env (tuned setting, TorchRL transforms), at 64x64 and 84x84, plus how faithful the
 tuned frames are to the default ones on four domains.
 
+`default` runs as dm_control does out of the box, Mesa rasterizing on one thread per core; every other
+variant runs with ddpg_trl's `LP_NUM_THREADS=0` (rasterizing on the calling thread), except
+`raw_threaded`, raw MuJoCo with Mesa's threads, which shows what that setting is worth.
+
     python benchmarks/render.py [--rounds 5] [--seconds 1.5] [--sizes 64 84]
 
 Every frame is one control step of the dm_control env (a random action: one 10 ms physics step for
@@ -10,7 +14,8 @@ cartpole, plus observation and reward) followed by one render from camera 0, for
 Each measurement is a fresh process running one variant alone, because OpenGL contexts in one process
 slow each other down when rendering takes turns between them (a training run renders with one). The
 variants take turns over several rounds (default, tuned, raw, env, ..., default, ...) and the medians
-are reported, because the machine is shared. Writes benchmarks/results/render.json.
+are reported, because the machine is shared; ratios are medians of each round's ratio, so that a slow
+spell of the machine falls on both sides of a ratio. Writes benchmarks/results/render.json.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import os
 import subprocess
 import sys
 import time
@@ -31,6 +37,7 @@ import ddpg_trl  # noqa: E402,F401  (chooses MUJOCO_GL before dm_control imports
 from ddpg_trl.rendering import (  # noqa: E402
     FAITHFUL_CHANNEL_SHIFT,
     FAITHFUL_MEAN_ABS_DIFF,
+    RASTER_THREADS_DEFAULT,
     compare_to_default,
     configure_offscreen,
     require_gl_backend,
@@ -65,6 +72,11 @@ def make_env_variant(size: int, quality: str = "fast", paper: bool = False):
     return frame
 
 
+# Variants measured with Mesa's own rasterizer threads (one per core, what LP_NUM_THREADS unset gives)
+# instead of ddpg_trl's default.
+MESA_THREADED = ("default", "raw_threaded")
+
+
 def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "swingup", camera: int = 0):
     """A callable that does one control step and renders one frame with the named variant."""
     if name.startswith("env"):
@@ -78,7 +90,7 @@ def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "sw
     rng = np.random.default_rng(0)
     spec = env.action_spec()
     settings = configure_offscreen(physics, size, size, quality="default" if name == "default" else "fast")
-    if name == "raw":
+    if name.startswith("raw"):
         renderer = mujoco.Renderer(physics.model.ptr, size, size)
 
         def render():
@@ -112,7 +124,8 @@ def measure_alone(variant: str, size: int, seconds: float, domain: str = "cartpo
     """Frames/s of one variant in a process of its own (this script with ``--worker``)."""
     cmd = [sys.executable, __file__, "--worker", variant, "--sizes", str(size), "--seconds", str(seconds),
            "--domain", domain, "--task", task, "--camera", str(camera)] + ([] if with_step else ["--no-step"])
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    env = dict(os.environ, LP_NUM_THREADS=str(os.cpu_count()) if variant in MESA_THREADED else RASTER_THREADS_DEFAULT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
@@ -127,14 +140,19 @@ def worker(args) -> None:
 
 
 def alternate(variants: list[str], rounds: int, seconds: float, size: int, **kwargs) -> tuple[dict, dict]:
-    """Median frames/s of each variant (each run alone, taking turns over ``rounds``) and its settings."""
+    """Frames/s of each variant in every round (each run alone, taking turns) and its settings."""
     fps, settings = {name: [] for name in variants}, {}
     for _ in range(rounds):
         for name in variants:
             out = measure_alone(name, size, seconds, **kwargs)
             fps[name].append(out["fps"])
             settings[name] = out["settings"]
-    return {name: statistics.median(v) for name, v in fps.items()}, settings
+    return fps, settings
+
+
+def ratio(fps: dict, a: str, b: str) -> float:
+    """Median over rounds of ``a``'s frames/s over ``b``'s in the same round."""
+    return round(statistics.median(x / y for x, y in zip(fps[a], fps[b])), 2)
 
 
 def main() -> None:
@@ -155,20 +173,17 @@ def main() -> None:
 
     by_size = {}
     for size in args.sizes:
-        fps, settings = alternate(["default", "tuned", "raw", "env", "env_paper", "env_aliased"], args.rounds,
-                                  args.seconds, size)
+        fps, settings = alternate(["default", "tuned", "raw", "raw_threaded", "env", "env_paper", "env_aliased"],
+                                  args.rounds, args.seconds, size)
+        med = {name: round(statistics.median(v), 1) for name, v in fps.items()}
         by_size[size] = {
-            "fps_default": round(fps["default"], 1), "fps_tuned": round(fps["tuned"], 1),
-            "fps_raw": round(fps["raw"], 1), "fps_env": round(fps["env"], 1),
-            "tuned_over_default": round(fps["tuned"] / fps["default"], 2),
-            "tuned_over_raw": round(fps["tuned"] / fps["raw"], 2),
-            "env_over_default": round(fps["env"] / fps["default"], 2),
-            "env_over_raw": round(fps["env"] / fps["raw"], 2),
-            "fps_env_paper": round(fps["env_paper"], 1),
-            "env_paper_over_default": round(fps["env_paper"] / fps["default"], 2),
-            "env_paper_over_raw": round(fps["env_paper"] / fps["raw"], 2),
-            "fps_env_aliased": round(fps["env_aliased"], 1),
-            "env_aliased_over_default": round(fps["env_aliased"] / fps["default"], 2),
+            "fps_default": med["default"], "fps_tuned": med["tuned"], "fps_raw": med["raw"],
+            "fps_env": med["env"], "fps_env_paper": med["env_paper"],
+            "fps_raw_threaded": med["raw_threaded"], "fps_env_aliased": med["env_aliased"],
+            **{f"{a}_over_{b}": ratio(fps, a, b) for a, b in [
+                ("tuned", "default"), ("tuned", "raw"), ("raw", "default"), ("raw", "raw_threaded"),
+                ("env", "default"), ("env", "raw"), ("env_paper", "default"), ("env_paper", "raw"),
+                ("env_aliased", "default")]},
             "vis_default": settings["default"], "vis_tuned": settings["tuned"],
         }
 
@@ -182,8 +197,9 @@ def main() -> None:
             domains[f"{domain}_{task}/{size}x{size}"] = {
                 "camera_id": camera, "mean_abs_diff": round(diff["mean_abs_diff"], 3),
                 "max_channel_shift": round(diff["max_channel_shift"], 3), "faithful": diff["faithful"],
-                "render_fps_default": round(fps["default"], 1), "render_fps_tuned": round(fps["tuned"], 1),
-                "render_speedup": round(fps["tuned"] / fps["default"], 2)}
+                "render_fps_default": round(statistics.median(fps["default"]), 1),
+                "render_fps_tuned": round(statistics.median(fps["tuned"]), 1),
+                "render_speedup": ratio(fps, "tuned", "default")}
 
     head = by_size[args.sizes[0]]
     result = {
@@ -192,7 +208,10 @@ def main() -> None:
         "variants": {"env": "pixel env, agent stacking, action repeat 1: TorchRL's per-step work on every frame",
                      "env_paper": "pixel env as obs=pixels runs it: paper stacking, 3 control steps and 3 "
                                   "renders per agent step",
-                     "env_aliased": "as env, render_quality=aliased (no multisampling)"},
+                     "env_aliased": "as env, render_quality=aliased (no multisampling)",
+                     "raw_threaded": "as raw, with Mesa's rasterizer threads (LP_NUM_THREADS unset)"},
+        "raster_threads": {"default": "one per core (Mesa's own)", "raw_threaded": "one per core",
+                           "others": f"LP_NUM_THREADS={RASTER_THREADS_DEFAULT} (ddpg_trl's)"},
         **head,
         "faithfulness": {**{k: v for k, v in domains[f"cartpole_swingup/{args.sizes[0]}x{args.sizes[0]}"].items()
                             if k in ("mean_abs_diff", "max_channel_shift", "faithful")},
@@ -203,8 +222,9 @@ def main() -> None:
         "domains": domains,
         "rounds": args.rounds, "chunk_seconds": args.seconds,
         "wall_s": round(time.perf_counter() - started, 1),
-        "note": ("each figure is the median over rounds of one variant measured alone in a fresh process, "
-                 "the variants taking turns; render_fps_* are render-only (no physics step)."),
+        "note": ("each fps figure is the median over rounds of one variant measured alone in a fresh process, "
+                 "the variants taking turns; each ratio the median of the rounds' ratios; render_fps_* are "
+                 "render-only (no physics step)."),
     }
     write_result("render", result)
 

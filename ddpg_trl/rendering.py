@@ -47,6 +47,15 @@ FAITHFUL_MEAN_ABS_DIFF = 0.5
 FAITHFUL_CHANNEL_SHIFT = 0.5
 """Largest shift of any frame's per-channel mean (0..255) from the default render that counts as faithful."""
 
+RASTER_THREADS_ENV = "LP_NUM_THREADS"
+"""Mesa llvmpipe's rasterizer thread count, read once when the first GL display opens."""
+
+RASTER_THREADS_DEFAULT = "0"
+"""Set in :data:`RASTER_THREADS_ENV` at import unless the user set it: rasterize on the calling thread.
+llvmpipe splits a frame into 64x64 tiles, so a 64x64 observation is one tile and its hand-off to a
+rasterizer thread is pure wait (about 30% more frames/s without it; 84x84 about the same; pictures
+bit-identical). GPU drivers ignore the variable."""
+
 CACHE_DIR_ENV = "DDPG_TRL_CACHE_DIR"
 # Records the user's MUJOCO_GL after it was found unusable and switched off, so that child processes
 # (sweep workers) report the same problem instead of "rendering is disabled".
@@ -64,7 +73,8 @@ _KEY_PATHS = ("/etc/ld.so.cache", "/usr/share/glvnd/egl_vendor.d", "/etc/glvnd/e
 _PROBE_TIMEOUT_S = 60.0
 
 # The outcome of select_gl_backend in this process.
-_state: dict = {"backend": None, "source": "not selected", "tried": {}, "requested": None, "verified": False}
+_state: dict = {"backend": None, "source": "not selected", "tried": {}, "requested": None, "verified": False,
+                "raster_threads": None}
 
 
 class RenderBackendError(RuntimeError):
@@ -187,8 +197,9 @@ def select_gl_backend(*, candidates: tuple[str, ...] = CANDIDATES, refresh: bool
     :func:`require_gl_backend` reports the problem. If ``MUJOCO_GL`` is unset, each of ``candidates`` is
     probed in order until one works; if none does, ``MUJOCO_GL`` stays unset. Probes run in a
     subprocess and their answers are cached in ``$DDPG_TRL_CACHE_DIR`` (default ``~/.cache/ddpg_trl``),
-    so a process normally only reads one small file. Nothing changes once ``mujoco`` has been imported:
-    the choice could no longer take effect.
+    so a process normally only reads one small file. With ``egl`` or ``osmesa`` chosen, ``LP_NUM_THREADS``
+    defaults to :data:`RASTER_THREADS_DEFAULT` (a value the user set is kept). Nothing changes once
+    ``mujoco`` has been imported: the choice could no longer take effect.
 
     Args:
         candidates: backends to try when ``MUJOCO_GL`` is unset, best first. Default: ``("egl", "osmesa")``.
@@ -204,7 +215,7 @@ def select_gl_backend(*, candidates: tuple[str, ...] = CANDIDATES, refresh: bool
     requested = os.environ.get("MUJOCO_GL")
     if requested is not None and requested.strip().lower() in _DISABLED and os.environ.get(_REQUESTED_ENV):
         requested = os.environ[_REQUESTED_ENV]  # a parent process switched the unusable value off
-    _state.update(backend=None, tried={}, requested=requested, verified=False)
+    _state.update(backend=None, tried={}, requested=requested, verified=False, raster_threads=None)
     if "mujoco" in sys.modules:
         _state.update(backend=requested, source="preloaded")
         return requested
@@ -222,6 +233,7 @@ def select_gl_backend(*, candidates: tuple[str, ...] = CANDIDATES, refresh: bool
             reason = None
         if reason is None:
             _state.update(backend=value, verified=value in CANDIDATES)
+            _default_raster_threads(value)
             return value
         os.environ["MUJOCO_GL"] = "disabled"
         os.environ[_REQUESTED_ENV] = requested
@@ -233,9 +245,17 @@ def select_gl_backend(*, candidates: tuple[str, ...] = CANDIDATES, refresh: bool
         if answer["ok"]:
             os.environ["MUJOCO_GL"] = backend
             _state.update(backend=backend, source=source, verified=True)
+            _default_raster_threads(backend)
             return backend
     _state["source"] = "none works"
     return None
+
+
+def _default_raster_threads(backend: str) -> None:
+    """Rasterize on the calling thread (:data:`RASTER_THREADS_DEFAULT`) unless the user chose a count."""
+    if backend in CANDIDATES:  # the backends Mesa's llvmpipe can sit behind
+        os.environ.setdefault(RASTER_THREADS_ENV, RASTER_THREADS_DEFAULT)
+    _state["raster_threads"] = os.environ.get(RASTER_THREADS_ENV)
 
 
 def gl_backend_status() -> dict:
@@ -243,8 +263,9 @@ def gl_backend_status() -> dict:
 
     Returns:
         ``backend`` (str or None), ``source`` (``"user"``, ``"probe"``, ``"cache"``, ``"none works"`` or
-        ``"preloaded"``), ``requested`` (the user's ``MUJOCO_GL`` or None) and ``tried`` (backend -> why it
-        failed, ``""`` for the one that worked).
+        ``"preloaded"``), ``requested`` (the user's ``MUJOCO_GL`` or None), ``tried`` (backend -> why it
+        failed, ``""`` for the one that worked) and ``raster_threads`` (``LP_NUM_THREADS`` as set for
+        this process, None when no backend was chosen).
 
     Example:
         >>> gl_backend_status()["backend"]  # doctest: +SKIP

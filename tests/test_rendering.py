@@ -15,6 +15,7 @@ from ddpg_trl.rendering import (
     FAITHFUL_CHANNEL_SHIFT,
     FAITHFUL_MEAN_ABS_DIFF,
     FAST_SETTINGS,
+    RASTER_THREADS_DEFAULT,
     RenderBackendError,
     compare_to_default,
     configure_offscreen,
@@ -32,7 +33,8 @@ PROBE = textwrap.dedent("""
     import json, os, sys
     import ddpg_trl
     from ddpg_trl.rendering import RenderBackendError, gl_backend_status, require_gl_backend
-    out = {"mujoco_gl": os.environ.get("MUJOCO_GL"), "status": gl_backend_status()}
+    out = {"mujoco_gl": os.environ.get("MUJOCO_GL"), "lp_num_threads": os.environ.get("LP_NUM_THREADS"),
+           "status": gl_backend_status()}
     if "torchrl" in sys.argv:
         import torchrl.envs  # raised AttributeError with MUJOCO_GL=osmesa and no libOSMesa
     from dm_control import suite
@@ -217,6 +219,38 @@ def test_mujoco_gl_off_is_respected_and_reported(tmp_path):
     out = run_probe(tmp_path, MUJOCO_GL="off")
     assert out["mujoco_gl"] == "off" and out["state_step"]
     assert out["error"].startswith("MUJOCO_GL=off switches MuJoCo rendering off")
+
+
+def test_rasterizing_on_the_calling_thread_is_the_default_and_a_user_choice_is_kept(tmp_path):
+    default = run_probe(tmp_path, LP_NUM_THREADS=None)
+    assert default["lp_num_threads"] == RASTER_THREADS_DEFAULT == "0"
+    assert default["status"]["raster_threads"] == "0" and default["frame_std"] > 0
+    chosen = run_probe(tmp_path, LP_NUM_THREADS="2")
+    assert chosen["lp_num_threads"] == chosen["status"]["raster_threads"] == "2"
+
+
+# Renders 84x84 frames (four of llvmpipe's 64x64 tiles, so threads split them) along a seeded rollout.
+RENDER_FRAMES = textwrap.dedent("""
+    import hashlib, sys
+    import ddpg_trl
+    import torch
+    from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+    env = make_dmcontrol_pixel_env("cheetah", "run", size=84, stack_mode="agent", action_repeat=2, seed=3)
+    torch.manual_seed(0)
+    rollout = env.rollout(12, break_when_any_done=False)
+    print(hashlib.sha256(rollout["next", "pixels"].numpy().tobytes()).hexdigest())
+""")
+
+
+def test_frames_are_identical_whatever_the_rasterizer_thread_count():
+    digests = set()
+    for threads in ("0", "2"):
+        env = {**os.environ, "PYTHONPATH": str(REPO), "LP_NUM_THREADS": threads}
+        done = subprocess.run([sys.executable, "-c", RENDER_FRAMES], env=env, capture_output=True, text=True,
+                              timeout=120, check=False)
+        assert done.returncode == 0, done.stderr[-3000:]
+        digests.add(done.stdout.strip().splitlines()[-1])
+    assert len(digests) == 1
 
 
 def test_render_backend_error_is_a_runtime_error():
