@@ -12,6 +12,9 @@ when ``ddpg_trl`` is imported (:func:`select_gl_backend`), before anything impor
   rendering is switched off for this process so that state-only runs still work, and
   :func:`require_gl_backend` explains what is wrong.
 
+With ``egl`` or ``osmesa`` in use, Mesa's CPU renderer draws on the calling thread
+(``LP_NUM_THREADS=0``, :data:`RASTER_THREADS_DEFAULT`) unless the user set the variable.
+
 Pixel environments call :func:`require_gl_backend` before they build, and :func:`configure_offscreen`
 on the physics before its first render.
 
@@ -53,7 +56,7 @@ RASTER_THREADS_ENV = "LP_NUM_THREADS"
 RASTER_THREADS_DEFAULT = "0"
 """Set in :data:`RASTER_THREADS_ENV` at import unless the user set it: rasterize on the calling thread.
 llvmpipe splits a frame into 64x64 tiles, so a 64x64 observation is one tile and its hand-off to a
-rasterizer thread is pure wait (about 30% more frames/s without it; 84x84 about the same; pictures
+rasterizer thread is pure wait (about 25% more frames/s without it; 84x84 about the same; pictures
 bit-identical). GPU drivers ignore the variable."""
 
 CACHE_DIR_ENV = "DDPG_TRL_CACHE_DIR"

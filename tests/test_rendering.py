@@ -231,7 +231,7 @@ def test_rasterizing_on_the_calling_thread_is_the_default_and_a_user_choice_is_k
 
 # Renders 84x84 frames (four of llvmpipe's 64x64 tiles, so threads split them) along a seeded rollout.
 RENDER_FRAMES = textwrap.dedent("""
-    import hashlib, sys
+    import hashlib
     import ddpg_trl
     import torch
     from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
