@@ -6,8 +6,11 @@ run writes a checkpoint and exits 143, as any interrupted run does), and reports
 environment frames/s (times the action repeat) and the evaluation returns reached.
 
     MUJOCO_GL=egl python benchmarks/device_pixels.py [--seconds 240] [--preset modern_pixels] [--device cuda]
+                                                     [--threads 1]
 
-Writes benchmarks/results/device_pixels.json and prints it as its last line.
+Writes benchmarks/results/device_pixels.json and prints it as its last line. With `--device cpu` (a
+longer CPU run of the same kind, e.g. `--device cpu --preset paper_pixels --threads 2 --seconds 2400`)
+it writes benchmarks/results/device_pixels-cpu.json instead, leaving the GPU figures alone.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ def main() -> None:
     parser.add_argument("--preset", default="modern_pixels")
     parser.add_argument("--device", default="cuda")
     parser.add_argument("--eval-every", type=int, default=5000, help="agent steps between evaluations")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads of the training run")
     args = parser.parse_args()
     import torch
 
@@ -43,7 +47,8 @@ def main() -> None:
         cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={args.preset}",
                "total_frames=1000000", "init_random_frames=1000", f"eval_every={args.eval_every}",
                "eval_episodes=5", "checkpoint_every=1000000", "trainer.log_every=500", "progress=false",
-               "logger=none", f"device={args.device}", "buffer.storage.max_size=500000", f"hydra.run.dir={run_dir}"]
+               "logger=none", f"device={args.device}", "buffer.storage.max_size=500000", f"threads={args.threads}",
+               f"hydra.run.dir={run_dir}"]
         proc = subprocess.Popen(cmd, cwd=tmp, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             proc.wait(args.seconds)
@@ -57,15 +62,16 @@ def main() -> None:
     fps = [r["time/fps"] for r in rows if "time/fps" in r and r["frames"] > 1500]
     evals = [(r["frames"], round(r["eval/return_mean"], 1)) for r in rows if "eval/return_mean" in r]
     steps = max(r["frames"] for r in rows)
-    write_result("device_pixels", {
-        "task": "cartpole_swingup", "preset": args.preset, "device": args.device,
+    name = "device_pixels" if args.device.startswith("cuda") else f"device_pixels-{args.device}"
+    write_result(name, {
+        "task": "cartpole_swingup", "preset": args.preset, "device": args.device, "threads": args.threads,
         "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
         "wall_budget_s": args.seconds, "agent_steps": steps, "env_frames": steps * repeat, "action_repeat": repeat,
         "agent_steps_per_s": round(statistics.median(fps), 1) if fps else None,
         "env_frames_per_s": round(statistics.median(fps) * repeat, 1) if fps else None,
         "eval_returns": evals, "last_eval_return": evals[-1][1] if evals else None,
         "train_command": " ".join(cmd[1:-1]),
-    })
+    }, script="device_pixels.py")
 
 
 if __name__ == "__main__":
