@@ -67,8 +67,7 @@ def main() -> None:
             key = preset if threads == args.threads[0] else f"{preset} threads={threads}"
             results[key] = run(preset, args.frames or DEFAULT_FRAMES.get(preset, 1500), args.device, threads)
             if key != preset:
-                gains[f"{preset} threads={threads}"] = round(
-                    results[key]["agent_steps_per_s"] / results[preset]["agent_steps_per_s"], 2)
+                gains[key] = round(results[key]["agent_steps_per_s"] / results[preset]["agent_steps_per_s"], 2)
     write_result("pixel_training", {
         "task": "cartpole_swingup", "device": args.device, "presets": results,
         f"speedup_over_threads={args.threads[0]}": gains,
