@@ -16,7 +16,7 @@ import logging
 import torch
 from dm_control.rl.control import PhysicsError
 from dm_control.suite.wrappers import pixels as dm_pixels
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical
 from torchrl.envs import (
     CatTensors,
@@ -46,14 +46,16 @@ class _StablePhysics:
         self._valid_obs_keys = list(self.observation_spec.keys(True, True))
         # An info-like entry goes in the observation spec (as TorchRL's info readers do), not the done
         # spec: it only explains why the episode ended, ``done``/``truncated`` already end it.
+        self._done_shape = self.full_done_spec["done"].shape
         self.observation_spec[PHYSICS_ERROR_KEY] = Categorical(
-            n=2, shape=self.full_done_spec["done"].shape, dtype=torch.bool, device=self.device)
+            n=2, shape=self._done_shape, dtype=torch.bool, device=self.device)
         self._last_obs = None
 
     def _remember(self, out: TensorDictBase) -> TensorDictBase:
-        out.set(PHYSICS_ERROR_KEY, self.observation_spec[PHYSICS_ERROR_KEY].zero())
-        # A copy: the returned tensors may be changed in place downstream.
-        self._last_obs = out.select(*self._valid_obs_keys).clone()
+        out.set(PHYSICS_ERROR_KEY, torch.zeros(self._done_shape, dtype=torch.bool, device=self.device))
+        # A copy, as plain tensors (a TensorDict clone costs several times more on every step): the
+        # returned tensors may be changed in place downstream.
+        self._last_obs = {key: out.get(key).clone() for key in self._valid_obs_keys}
         return out
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -67,8 +69,10 @@ class _StablePhysics:
         # dm_control raised before marking the episode over; mark it as after a last step, so that even a
         # stray step() (without reset()) restarts the episode instead of stepping the diverged physics.
         unwrap_dm_env(self._env)._reset_next_step = True
-        true = torch.ones(self.full_done_spec["done"].shape, dtype=torch.bool, device=self.device)
-        out = self._last_obs.clone()
+        true = torch.ones(self._done_shape, dtype=torch.bool, device=self.device)
+        out = TensorDict(batch_size=self.batch_size, device=self.device)
+        for key, value in self._last_obs.items():
+            out.set(key, value.clone())
         out.update({self.reward_key: self.reward_spec.zero(), "done": true, "truncated": true.clone(),
                     "terminated": ~true, PHYSICS_ERROR_KEY: true.clone()})
         return out

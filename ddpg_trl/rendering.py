@@ -41,7 +41,7 @@ import sys
 CANDIDATES = ("egl", "osmesa")
 """Headless backends tried in order when ``MUJOCO_GL`` is unset."""
 
-FAST_SETTINGS = {"shadowsize": 256, "numslices": 16, "numstacks": 8}
+FAST_SETTINGS = {"shadowsize": 128, "numslices": 16, "numstacks": 8}
 """``model.vis.quality`` values of ``quality="fast"`` (upper bounds: a model asking for less keeps its own)."""
 
 FAITHFUL_MEAN_ABS_DIFF = 0.5
@@ -339,7 +339,7 @@ def configure_offscreen(physics, height: int, width: int, *, quality: str = "fas
 
     dm_control models ask for a 640x480 offscreen buffer, 4x multisampling, 2048x2048 shadow maps and
     finely tessellated capsules; on a CPU renderer (Mesa llvmpipe) at 64x64 that costs most of the frame
-    time. ``"fast"`` sets the buffer to ``height`` x ``width``, the shadow map to at most 256 and the
+    time. ``"fast"`` sets the buffer to ``height`` x ``width``, the shadow map to at most 128 and the
     tessellation to at most 16 slices x 8 stacks (:data:`FAST_SETTINGS`). Multisampling, shadows,
     reflections and the skybox stay on: switching any of those off changed the image more than the
     threshold (:data:`FAITHFUL_MEAN_ABS_DIFF`). ``"aliased"`` is ``"fast"`` without multisampling:
@@ -369,7 +369,7 @@ def configure_offscreen(physics, height: int, width: int, *, quality: str = "fas
         >>> from dm_control import suite
         >>> env = suite.load("cheetah", "run")
         >>> configure_offscreen(env.physics, 84, 84)["shadowsize"]  # doctest: +SKIP
-        256
+        128
     """
     if quality not in ("fast", "aliased", "default"):
         raise ValueError(f"quality must be 'fast', 'aliased' or 'default', got {quality!r}")
