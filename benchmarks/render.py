@@ -47,11 +47,12 @@ from ddpg_trl.rendering import (  # noqa: E402
 DOMAINS = [("cartpole", "swingup", 0), ("cheetah", "run", 0), ("walker", "walk", 0), ("quadruped", "walk", 2)]
 
 
-def make_env_variant(size: int, quality: str = "fast", paper: bool = False):
+def make_env_variant(size: int, quality: str = "fast", paper: bool = False, bare: bool = False):
     """One step of ddpg_trl's pixel env, with TorchRL's transforms and episode bookkeeping included:
     agent stacking at action repeat 1 (one control step and one render per step, so TorchRL's per-step
     work falls on every frame), or with ``paper`` the paper's setting (``obs=pixels``: three control
-    steps and three renders per step)."""
+    steps and three renders per step). ``bare`` steps the env's TorchRL base (``DMControlWrapper``)
+    without any transform, to tell TorchRL's env step from the transforms' work."""
     import torch
 
     from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
@@ -59,6 +60,8 @@ def make_env_variant(size: int, quality: str = "fast", paper: bool = False):
     repeat = 3 if paper else 1
     env = make_dmcontrol_pixel_env("cartpole", "swingup", size=size, stack_mode="paper" if paper else "agent",
                                    action_repeat=repeat, frame_stack=3, seed=0, render_quality=quality)
+    if bare:
+        env = env.base_env
     actions = torch.rand(4096, *env.action_spec.shape) * 2 - 1  # drawn ahead, like the others' numpy draws
     state = {"td": env.reset(), "n": 0}
 
@@ -80,7 +83,8 @@ MESA_THREADED = ("default", "raw_threaded")
 def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "swingup", camera: int = 0):
     """A callable that does one control step and renders one frame with the named variant."""
     if name.startswith("env"):
-        return make_env_variant(size, "aliased" if name == "env_aliased" else "fast", paper=name == "env_paper")
+        return make_env_variant(size, "aliased" if name == "env_aliased" else "fast",
+                                paper=name.startswith("env_paper"), bare=name.endswith("_bare"))
     import mujoco
     import numpy as np
     from dm_control import suite
@@ -173,17 +177,17 @@ def main() -> None:
 
     by_size = {}
     for size in args.sizes:
-        fps, settings = alternate(["default", "tuned", "raw", "raw_threaded", "env", "env_paper", "env_aliased"],
-                                  args.rounds, args.seconds, size)
+        variants = ["default", "tuned", "raw", "raw_threaded", "env", "env_paper", "env_paper_bare", "env_aliased"]
+        fps, settings = alternate(variants, args.rounds, args.seconds, size)
         med = {name: round(statistics.median(v), 1) for name, v in fps.items()}
         by_size[size] = {
             "fps_default": med["default"], "fps_tuned": med["tuned"], "fps_raw": med["raw"],
-            "fps_env": med["env"], "fps_env_paper": med["env_paper"],
+            "fps_env": med["env"], "fps_env_paper": med["env_paper"], "fps_env_paper_bare": med["env_paper_bare"],
             "fps_raw_threaded": med["raw_threaded"], "fps_env_aliased": med["env_aliased"],
             **{f"{a}_over_{b}": ratio(fps, a, b) for a, b in [
                 ("tuned", "default"), ("tuned", "raw"), ("raw", "default"), ("raw", "raw_threaded"),
                 ("env", "default"), ("env", "raw"), ("env_paper", "default"), ("env_paper", "raw"),
-                ("env_aliased", "default")]},
+                ("env_paper_bare", "raw"), ("env_aliased", "default")]},
             "vis_default": settings["default"], "vis_tuned": settings["tuned"],
         }
 
@@ -208,6 +212,8 @@ def main() -> None:
         "variants": {"env": "pixel env, agent stacking, action repeat 1: TorchRL's per-step work on every frame",
                      "env_paper": "pixel env as obs=pixels runs it: paper stacking, 3 control steps and 3 "
                                   "renders per agent step",
+                     "env_paper_bare": "as env_paper without any TorchRL transform: DMControlWrapper "
+                                       "stepped by step_and_maybe_reset",
                      "env_aliased": "as env, render_quality=aliased (no multisampling)",
                      "raw_threaded": "as raw, with Mesa's rasterizer threads (LP_NUM_THREADS unset)"},
         "raster_threads": {"default": "one per core (Mesa's own)", "raw_threaded": "one per core",
