@@ -15,7 +15,12 @@ Each measurement is a fresh process running one variant alone, because OpenGL co
 slow each other down when rendering takes turns between them (a training run renders with one). The
 variants take turns over several rounds (default, tuned, raw, env, ..., default, ...) and the medians
 are reported, because the machine is shared; ratios are medians of each round's ratio, so that a slow
-spell of the machine falls on both sides of a ratio. Writes benchmarks/results/render.json.
+spell of the machine falls on both sides of a ratio.
+
+Fresh processes carry their own noise (``env_paper_bare``'s ratio to raw was 1.01-1.03 in one run and
+0.81-0.82 in the next), too much to judge a 0.9x goal. The ``paired`` section therefore also compares the pixel env with raw MuJoCo in one
+process, on the env's own physics and renderer (one GL context), in 1 s chunks taking turns, with an
+A/A control (raw against raw); see ``paired_worker``. Writes benchmarks/results/render.json.
 """
 
 from __future__ import annotations
@@ -114,6 +119,76 @@ def make_variant(name: str, size: int, domain: str = "cartpole", task: str = "sw
     return frame
 
 
+def paired_worker(args) -> None:
+    """Frames/s of raw MuJoCo and of the pixel env on one physics and one renderer, in one process.
+
+    Both loops draw with the pixel env's own ``mujoco.Renderer``, so they share the GL context, the
+    model's offscreen settings and the process; the only difference is the code around the render. One
+    call is one agent step's worth: ``raw`` runs ``--repeat`` dm_control control steps, rendering
+    (``update_scene`` and ``render``) after each (``--mode paper``) or after the last (``agent``);
+    ``env`` is one ``step_and_maybe_reset`` of the pixel env in that mode. Chunks take turns: raw, env,
+    raw again; the second raw chunk is an A/A control that shows how far two identical chunks drift.
+    """
+    import numpy as np
+    import torch
+
+    from ddpg_trl.envs import unwrap_dm_env
+    from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+
+    torch.set_num_threads(1)
+    paper, repeat = args.mode == "paper", args.repeat
+    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=args.sizes[0], stack_mode=args.mode,
+                                   action_repeat=repeat, frame_stack=3, seed=0)
+    pixels = env.base_env._env  # the RepeatedPixels wrapper inside DMControlWrapper
+    renderer, dm_env = pixels.renderer, unwrap_dm_env(pixels)
+    rng = np.random.default_rng(0)
+    spec = dm_env.action_spec()
+
+    def raw(with_step: bool = True):
+        action = rng.uniform(spec.minimum, spec.maximum)
+        for i in range(repeat):
+            if dm_env.step(action).last():
+                dm_env.reset()
+            if paper or i == repeat - 1:
+                renderer.update_scene(dm_env.physics.data.ptr, camera=0)
+                renderer.render()
+
+    actions = torch.rand(4096, *env.action_spec.shape) * 2 - 1
+    state = {"td": env.reset(), "n": 0}
+
+    def step(with_step: bool = True):
+        state["td"]["action"] = actions[state["n"] % len(actions)]
+        state["n"] += 1
+        _, state["td"] = env.step_and_maybe_reset(state["td"])
+
+    raw.frames_per_call = step.frames_per_call = repeat if paper else 1
+    for _ in range(20):
+        raw(), step()
+    fps = {"raw": [], "env": [], "raw_again": []}
+    for _ in range(args.rounds):
+        for name, frame in (("raw", raw), ("env", step), ("raw_again", raw)):
+            fps[name].append(chunk_fps(frame, args.seconds))
+    print(json.dumps(fps))
+
+
+def measure_paired(size: int, seconds: float, rounds: int, mode: str = "paper", repeat: int = 3) -> dict:
+    """The paired measurement (:func:`paired_worker`) in a process of its own, summarised."""
+    cmd = [sys.executable, __file__, "--worker", "paired", "--sizes", str(size), "--seconds", str(seconds),
+           "--rounds", str(rounds), "--mode", mode, "--repeat", str(repeat)]
+    env = dict(os.environ, LP_NUM_THREADS=RASTER_THREADS_DEFAULT)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
+    fps = json.loads(proc.stdout.strip().splitlines()[-1])
+    # Each env chunk against the mean of the raw chunks either side of it, so that a drift cancels out.
+    env_over_raw = [e / ((a + b) / 2) for e, a, b in zip(fps["env"], fps["raw"], fps["raw_again"])]
+    return {"stack_mode": mode, "action_repeat": repeat, "size": size,
+            "fps_raw": round(statistics.median(fps["raw"] + fps["raw_again"]), 1),
+            "fps_env": round(statistics.median(fps["env"]), 1),
+            "env_over_raw": round(statistics.median(env_over_raw), 3),
+            "env_over_raw_range": [round(min(env_over_raw), 3), round(max(env_over_raw), 3)],
+            "raw_again_over_raw": round(statistics.median(b / a for a, b in zip(fps["raw"], fps["raw_again"])), 3),
+            "rounds": rounds, "chunk_seconds": seconds}
+
+
 def chunk_fps(frame, seconds: float, **kwargs) -> float:
     """Frames/s of ``frame`` over a chunk of about ``seconds``."""
     n, start = 0, time.perf_counter()
@@ -169,7 +244,13 @@ def main() -> None:
     parser.add_argument("--task", default="swingup", help=argparse.SUPPRESS)
     parser.add_argument("--camera", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--no-step", dest="step", action="store_false", help=argparse.SUPPRESS)
+    parser.add_argument("--mode", default="paper", help=argparse.SUPPRESS)
+    parser.add_argument("--repeat", type=int, default=3, help=argparse.SUPPRESS)
+    parser.add_argument("--paired-rounds", type=int, default=15,
+                        help="rounds of the same-process env-vs-raw comparison (1 s chunks)")
     args = parser.parse_args()
+    if args.worker == "paired":
+        return paired_worker(args)
     if args.worker:
         return worker(args)
     backend = require_gl_backend()
@@ -190,6 +271,15 @@ def main() -> None:
                 ("env_paper_bare", "raw"), ("env_aliased", "default")]},
             "vis_default": settings["default"], "vis_tuned": settings["tuned"],
         }
+
+    # The pixel env against raw MuJoCo on the same renderer in one process (see paired_worker): obs=pixels
+    # at each size, and the agent stacking of experiment=modern_pixels (84x84, cartpole's action repeat 8,
+    # and DrQ-v2's 2).
+    paired = {f"obs_pixels/{size}x{size}": measure_paired(size, 1.0, args.paired_rounds) for size in args.sizes}
+    for repeat in (8, 2):
+        paired[f"modern_pixels/84x84/repeat{repeat}"] = measure_paired(84, 1.0, args.paired_rounds, "agent", repeat)
+    for size in args.sizes:
+        by_size[size]["env_paper_over_raw_paired"] = paired[f"obs_pixels/{size}x{size}"]["env_over_raw"]
 
     # Faithfulness and render-only speed-up (no physics step) of the tuned setting on several domains.
     domains = {}
@@ -225,12 +315,16 @@ def main() -> None:
                          "threshold_max_channel_shift": FAITHFUL_CHANNEL_SHIFT,
                          "states": 12, "units": "0..255 pixel levels, vs the default render of the same state"},
         **{f"{s}x{s}": by_size[s] for s in args.sizes[1:]},
+        "paired": paired,
         "domains": domains,
         "rounds": args.rounds, "chunk_seconds": args.seconds,
         "wall_s": round(time.perf_counter() - started, 1),
         "note": ("each fps figure is the median over rounds of one variant measured alone in a fresh process, "
                  "the variants taking turns; each ratio the median of the rounds' ratios; render_fps_* are "
-                 "render-only (no physics step)."),
+                 "render-only (no physics step); paired: the pixel env and raw MuJoCo on one renderer "
+                 "in one process, 1 s chunks taking turns (raw, env, raw again), env_over_raw the median of "
+                 "each env chunk over the mean of the raw chunks either side, raw_again_over_raw the A/A "
+                 "control."),
     }
     write_result("render", result)
 

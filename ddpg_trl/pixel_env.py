@@ -90,6 +90,11 @@ class RepeatedPixels(dm_pixels.Wrapper):
         self._observation_spec[PIXELS_KEY] = specs.Array(
             shape=(self._frames_per_step, height, width, 3), dtype=np.uint8, name=PIXELS_KEY)
 
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        """The ``mujoco.Renderer`` that draws the frames (e.g. to time it alone, or draw extra views)."""
+        return self._renderer
+
     def _new_frames(self) -> np.ndarray:
         # A fresh array per step: TorchRL wraps it without copying, so it must not be reused.
         return np.empty(self._observation_spec[PIXELS_KEY].shape, dtype=np.uint8)

@@ -59,6 +59,9 @@ def test_paper_mode_stacks_the_renderings_made_inside_one_repeated_action():
         td = env.step(td.set("action", torch.ones(1)))["next"]
     newest = torch.as_tensor(physics.render(height=64, width=64, camera_id=0).copy()).permute(2, 0, 1) / 255
     assert torch.equal(td["pixels"][6:], newest)  # the last channels are the rendering after the last sub-step
+    renderer = env.base_env._env.renderer  # the env's own renderer draws the same frame again
+    renderer.update_scene(physics.data.ptr, camera=0)
+    assert torch.equal(torch.as_tensor(renderer.render()).permute(2, 0, 1) / 255, newest)
     assert (td["pixels"][:3] - td["pixels"][6:]).abs().mean() > 1e-3  # earlier channels: earlier sub-steps
 
 
