@@ -56,7 +56,7 @@ RASTER_THREADS_ENV = "LP_NUM_THREADS"
 RASTER_THREADS_DEFAULT = "0"
 """Set in :data:`RASTER_THREADS_ENV` at import unless the user set it: rasterize on the calling thread.
 llvmpipe splits a frame into 64x64 tiles, so a 64x64 observation is one tile and its hand-off to a
-rasterizer thread is pure wait (1.2-1.6x the frames/s without it at 64x64, 1.1-1.2x at 84x84 on two
+rasterizer thread is pure wait (1.2-1.6x the frames/s without it at 64x64, 1.0-1.2x at 84x84 on two
 cores; pictures bit-identical). GPU drivers ignore the variable."""
 
 CACHE_DIR_ENV = "DDPG_TRL_CACHE_DIR"
