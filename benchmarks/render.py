@@ -18,9 +18,10 @@ are reported, because the machine is shared; ratios are medians of each round's 
 spell of the machine falls on both sides of a ratio.
 
 Fresh processes carry their own noise (``env_paper_bare``'s ratio to raw was 1.01-1.03 in one run and
-0.81-0.82 in the next), too much to judge a 0.9x goal. The ``paired`` section therefore also compares the pixel env with raw MuJoCo in one
-process, on the env's own physics and renderer (one GL context), in 1 s chunks taking turns, with an
-A/A control (raw against raw); see ``paired_worker``. Writes benchmarks/results/render.json.
+0.81-0.82 in the next), too much to judge a 0.9x goal. The ``paired`` section therefore also compares
+the pixel env with raw MuJoCo in one process, on the env's own physics and renderer (one GL context),
+in 1 s chunks taking turns, with an A/A control (raw against raw); see ``paired_worker``. Writes
+benchmarks/results/render.json.
 """
 
 from __future__ import annotations
@@ -52,19 +53,22 @@ from ddpg_trl.rendering import (  # noqa: E402
 DOMAINS = [("cartpole", "swingup", 0), ("cheetah", "run", 0), ("walker", "walk", 0), ("quadruped", "walk", 2)]
 
 
-def make_env_variant(size: int, quality: str = "fast", paper: bool = False, bare: bool = False):
+def make_env_variant(size: int, quality: str = "fast", paper: bool = False, bare: bool = False,
+                     repeat: int | None = None):
     """One step of ddpg_trl's pixel env, with TorchRL's transforms and episode bookkeeping included:
     agent stacking at action repeat 1 (one control step and one render per step, so TorchRL's per-step
     work falls on every frame), or with ``paper`` the paper's setting (``obs=pixels``: three control
-    steps and three renders per step). ``bare`` steps the env's TorchRL base (``DMControlWrapper``)
-    without any transform, to tell TorchRL's env step from the transforms' work."""
+    steps and three renders per step); ``repeat`` sets another action repeat. ``bare`` steps the env's
+    TorchRL base (``DMControlWrapper``) without any transform, to tell TorchRL's env step from the
+    transforms' work. The env is the callable's ``env`` attribute."""
     import torch
 
     from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
 
-    repeat = 3 if paper else 1
+    repeat = repeat or (3 if paper else 1)
     env = make_dmcontrol_pixel_env("cartpole", "swingup", size=size, stack_mode="paper" if paper else "agent",
-                                   action_repeat=repeat, frame_stack=3, seed=0, render_quality=quality)
+                                   action_repeat=repeat, frame_stack=repeat if paper else 3, seed=0,
+                                   render_quality=quality)
     if bare:
         env = env.base_env
     actions = torch.rand(4096, *env.action_spec.shape) * 2 - 1  # drawn ahead, like the others' numpy draws
@@ -75,8 +79,8 @@ def make_env_variant(size: int, quality: str = "fast", paper: bool = False, bare
         state["n"] += 1
         _, state["td"] = env.step_and_maybe_reset(state["td"])
 
-    frame.settings = None
-    frame.frames_per_call = repeat
+    frame.settings, frame.env = None, env
+    frame.frames_per_call = repeat if paper else 1
     return frame
 
 
@@ -133,18 +137,16 @@ def paired_worker(args) -> None:
     import torch
 
     from ddpg_trl.envs import unwrap_dm_env
-    from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
 
     torch.set_num_threads(1)
     paper, repeat = args.mode == "paper", args.repeat
-    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=args.sizes[0], stack_mode=args.mode,
-                                   action_repeat=repeat, frame_stack=3, seed=0)
-    pixels = env.base_env._env  # the RepeatedPixels wrapper inside DMControlWrapper
+    step = make_env_variant(args.sizes[0], paper=paper, repeat=repeat)
+    pixels = step.env.base_env._env  # the RepeatedPixels wrapper inside DMControlWrapper
     renderer, dm_env = pixels.renderer, unwrap_dm_env(pixels)
     rng = np.random.default_rng(0)
     spec = dm_env.action_spec()
 
-    def raw(with_step: bool = True):
+    def raw():
         action = rng.uniform(spec.minimum, spec.maximum)
         for i in range(repeat):
             if dm_env.step(action).last():
@@ -153,15 +155,7 @@ def paired_worker(args) -> None:
                 renderer.update_scene(dm_env.physics.data.ptr, camera=0)
                 renderer.render()
 
-    actions = torch.rand(4096, *env.action_spec.shape) * 2 - 1
-    state = {"td": env.reset(), "n": 0}
-
-    def step(with_step: bool = True):
-        state["td"]["action"] = actions[state["n"] % len(actions)]
-        state["n"] += 1
-        _, state["td"] = env.step_and_maybe_reset(state["td"])
-
-    raw.frames_per_call = step.frames_per_call = repeat if paper else 1
+    raw.frames_per_call = step.frames_per_call
     for _ in range(20):
         raw(), step()
     fps = {"raw": [], "env": [], "raw_again": []}
