@@ -167,11 +167,8 @@ def paired_worker(args) -> None:
 
 def measure_paired(size: int, seconds: float, rounds: int, mode: str = "paper", repeat: int = 3) -> dict:
     """The paired measurement (:func:`paired_worker`) in a process of its own, summarised."""
-    cmd = [sys.executable, __file__, "--worker", "paired", "--sizes", str(size), "--seconds", str(seconds),
-           "--rounds", str(rounds), "--mode", mode, "--repeat", str(repeat)]
-    env = dict(os.environ, LP_NUM_THREADS=RASTER_THREADS_DEFAULT)
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
-    fps = json.loads(proc.stdout.strip().splitlines()[-1])
+    fps = run_worker("paired", "--sizes", str(size), "--seconds", str(seconds), "--rounds", str(rounds),
+                     "--mode", mode, "--repeat", str(repeat))
     # Each env chunk against the mean of the raw chunks either side of it, so that a drift cancels out.
     env_over_raw = [e / ((a + b) / 2) for e, a, b in zip(fps["env"], fps["raw"], fps["raw_again"])]
     return {"stack_mode": mode, "action_repeat": repeat, "size": size,
@@ -195,9 +192,15 @@ def chunk_fps(frame, seconds: float, **kwargs) -> float:
 def measure_alone(variant: str, size: int, seconds: float, domain: str = "cartpole", task: str = "swingup",
                   camera: int = 0, with_step: bool = True) -> dict:
     """Frames/s of one variant in a process of its own (this script with ``--worker``)."""
-    cmd = [sys.executable, __file__, "--worker", variant, "--sizes", str(size), "--seconds", str(seconds),
-           "--domain", domain, "--task", task, "--camera", str(camera)] + ([] if with_step else ["--no-step"])
-    env = dict(os.environ, LP_NUM_THREADS=str(os.cpu_count()) if variant in MESA_THREADED else RASTER_THREADS_DEFAULT)
+    return run_worker(variant, "--sizes", str(size), "--seconds", str(seconds), "--domain", domain,
+                      "--task", task, "--camera", str(camera), *([] if with_step else ["--no-step"]),
+                      raster_threads=str(os.cpu_count()) if variant in MESA_THREADED else RASTER_THREADS_DEFAULT)
+
+
+def run_worker(worker: str, *args: str, raster_threads: str = RASTER_THREADS_DEFAULT) -> dict:
+    """Run this script with ``--worker worker *args`` in a fresh process and return the JSON it prints last."""
+    cmd = [sys.executable, __file__, "--worker", worker, *args]
+    env = dict(os.environ, LP_NUM_THREADS=raster_threads)
     proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
