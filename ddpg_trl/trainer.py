@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import signal
 import time
@@ -16,12 +17,15 @@ from torch import nn
 from tqdm import tqdm
 
 from ddpg_trl.checkpoint import save_checkpoint
+from ddpg_trl.divergence import QRangeGuard
 from ddpg_trl.evaluation import q_calibration, run_test_episodes
 from ddpg_trl.loss import module_mode
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.replay_journal import ReplayJournal, pending_state, set_pending_state
 from ddpg_trl.state import env_state, rng_state, set_env_state, set_rng_state
 from ddpg_trl.video import frame_recorder, write_mp4
+
+log = logging.getLogger(__name__)
 
 # The signal a job system sends before preempting a job (submitit's default; SLURM's --signal=USR2@90).
 PREEMPT_SIGNAL = signal.SIGUSR2
@@ -76,6 +80,10 @@ class DDPGTrainer:
             included) to ``run_dir/videos/eval_<frames>.mp4`` and the logger; ``0`` records none.
         video_size: height and width of dm_control video frames.
         device: where the networks live and sampled batches are moved to.
+        reward_range: ``[low, high]`` of the task's every reward (``None``: unbounded). When the critic's mean
+            estimate (``train/q_mean`` or ``eval/q_mean``) leaves the discounted returns such rewards allow, a
+            warning goes to the log and the progress bar, once (see :class:`~ddpg_trl.divergence.QRangeGuard`).
+        q_range_tolerance: slack of that check, as a fraction of the range's width.
 
     Example:
         >>> trainer = build_trainer(cfg)  # see ddpg_trl.builder   # doctest: +SKIP
@@ -87,7 +95,8 @@ class DDPGTrainer:
                  run_dir: str | Path, config: dict[str, Any], total_frames: int, init_random_frames: int,
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
                  final_lr_scale: float = 1.0, log_every: int = 1000, progress: bool = True, gamma: float = 0.99,
-                 video_every: int = 0, video_size: int = 128, device: str = "cpu") -> None:
+                 video_every: int = 0, video_size: int = 128, device: str = "cpu",
+                 reward_range: list[float] | None = None, q_range_tolerance: float = 0.05) -> None:
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update
@@ -102,6 +111,7 @@ class DDPGTrainer:
         self.video_every, self.video_size = video_every, video_size
         self.device = torch.device(device)
         self.evaluations = 0
+        self.q_guard = QRangeGuard(reward_range, gamma, q_range_tolerance)
         self.journal = ReplayJournal(self.run_dir / "replay")
         self.frames = self.updates = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames = float("nan"), None
@@ -149,12 +159,15 @@ class DDPGTrainer:
                     now = time.perf_counter()
                     fps = (self.frames - last_frames) / (now - last_time)
                     last_time, last_frames = now, self.frames
-                    self.metrics.log({**{k: np.mean(v) for k, v in self._losses.items()}, "time/fps": fps,
-                                      "train/updates": self.updates,
+                    means = {k: np.mean(v) for k, v in self._losses.items()}
+                    self.metrics.log({**means, "time/fps": fps, "train/updates": self.updates,
                                       "train/physics_errors": self.physics_errors}, self.frames)
                     self._losses.clear()
                     next_log = self._after(self.log_every)
-                    bar.set_postfix(fps=f"{fps:.0f}", eval_return=f"{self.last_eval_return:.1f}")
+                    if "train/q_mean" in means:
+                        self._check_q_range({"train/q_mean": float(means["train/q_mean"])})
+                    flag = {"critic": "DIVERGING"} if self.q_guard.warning else {}
+                    bar.set_postfix(fps=f"{fps:.0f}", eval_return=f"{self.last_eval_return:.1f}", **flag)
                 if self.frames >= next_eval:
                     result = self.evaluate()
                     next_eval = self._after(self.eval_every)
@@ -232,9 +245,16 @@ class DDPGTrainer:
                   "eval/q_mean": q.mean().item(), "eval/observed_return_mean": observed.mean().item()}
         self.metrics.log(result, self.frames)
         self.metrics.log_calibration(q, observed, self.frames)
+        self._check_q_range({"eval/q_mean": result["eval/q_mean"]})
         self.last_eval_return = result["eval/return_mean"]
         self._last_eval_frames = self.frames
         return result
+
+    def _check_q_range(self, estimates: dict[str, float]) -> None:
+        message = self.q_guard.check(estimates, self.frames)
+        if message is not None:
+            log.warning(message)
+            self.metrics.log({"warning/q_out_of_range": next(iter(estimates.values()))}, self.frames)
 
     def state_dict(self) -> dict[str, Any]:
         """Everything a checkpoint holds: networks (``loss`` carries the targets), optimisers, noise,
@@ -256,7 +276,7 @@ class DDPGTrainer:
             "replay_pending": pending_state(self.buffer),  # n-step returns not yet complete
             "loop": {"owed_updates": self._owed_updates, "losses": dict(self._losses),
                      "last_eval_frames": self._last_eval_frames, "last_eval_return": self.last_eval_return,
-                     "evaluations": self.evaluations},
+                     "evaluations": self.evaluations, "q_warning": self.q_guard.warning},
             # The collector's current step (observation, noise state) lives in its carrier tensordict.
             "collector": {**collector, "carrier": self.collector._carrier.to_dict()},
             "envs": {"train": env_state(self.collector.env), "eval": env_state(self.eval_env)},
@@ -280,6 +300,7 @@ class DDPGTrainer:
         set_pending_state(self.buffer, state.get("replay_pending"))
         self._owed_updates, self._last_eval_frames = loop["owed_updates"], loop["last_eval_frames"]
         self.last_eval_return, self.evaluations = loop["last_eval_return"], loop["evaluations"]
+        self.q_guard.warning = loop.get("q_warning")  # a resumed run does not warn twice
         self._losses = defaultdict(list, loop["losses"])
         collector = dict(state["collector"])
         carrier = collector.pop("carrier")

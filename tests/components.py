@@ -51,3 +51,15 @@ class ConstantNoise(TensorDictModuleBase):
 
     def step(self, frames: int = 1) -> None:
         self.frames += frames
+
+
+def make_scaled_reward_env(*, scale: float, **kwargs):
+    """dm_control from states with every reward multiplied by ``scale`` (TorchRL's ``RewardScaling``): an env
+    whose rewards lie outside the task's declared ``reward_range``."""
+    from torchrl.envs import RewardScaling
+
+    from ddpg_trl.envs import make_dmcontrol_env
+
+    env = make_dmcontrol_env(**kwargs)
+    env.append_transform(RewardScaling(loc=0.0, scale=scale))
+    return env

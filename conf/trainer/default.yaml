@@ -13,3 +13,5 @@ gamma: ${loss.gamma}           # discount of the observed returns the critic's e
 video_every: 0             # record a test episode every N evaluations to run_dir/videos (0: never)
 video_size: 128            # dm_control video frames are video_size x video_size
 device: ${device}           # networks and sampled batches
+reward_range: ${reward_range}  # the critic's mean Q is checked against reward_range / (1 - gamma); null: never
+q_range_tolerance: 0.05    # slack of that check, as a fraction of the range's width

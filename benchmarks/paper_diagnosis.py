@@ -1,0 +1,117 @@
+"""Why the paper's DDPG does not learn: each candidate cause switched on its own in the plain-PyTorch reference.
+
+Every variant is ``benchmarks/reference_ddpg.py`` with the paper's hyperparameters and one (or a few) of the
+choices the paper leaves open changed. Runs go in parallel, one torch thread each, to
+``benchmarks/runs/paper_diagnosis/VARIANT/TASK_seedN``; results accumulate in
+``benchmarks/results/paper_diagnosis.json`` (a rerun of some variants keeps the others' figures).
+
+    python benchmarks/paper_diagnosis.py [--task cartpole_swingup] [--seeds 0] [--frames 100000] [--jobs 2]
+                                         [--variants baseline ou_dt_1 ...] [--reuse]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import RESULTS, write_result  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+RUNS = HERE / "runs" / "paper_diagnosis"
+
+# name -> (reference flags, what the variant changes). "baseline" is the preset as the issue found it.
+VARIANTS: dict[str, tuple[list[str], str]] = {
+    "baseline": ([], "paper's hyperparameters; OU dt 0.01, BN momentum 0.1, eval-mode target pass, L2 on all "
+                     "critic weight matrices"),
+    "ou_dt_1": (["--ou-dt", "1.0"], "OU time step 1 (correlation time ~7 steps instead of ~670)"),
+    "wd_hidden": (["--wd-scope", "hidden"], "L2 on the critic's hidden layers only, not its output layer"),
+    "wd_none": (["--wd-scope", "none"], "no L2 on the critic"),
+    "bn_momentum_0.001": (["--bn-momentum", "0.001"], "running statistics decayed by 0.999 (TensorFlow-era)"),
+    "bn_momentum_0.01": (["--bn-momentum", "0.01"], "running statistics decayed by 0.99"),
+    "target_train": (["--target-mode", "train"], "target pass on the next states' batch statistics"),
+    "actor_critic_eval": (["--actor-critic-mode", "eval"], "critic on running statistics inside the actor loss"),
+    "target_buffers_none": (["--target-buffers", "none"], "target BN statistics never updated"),
+    "no_bn": (["--no-bn"], "no batch normalization"),
+    "reward_x10": (["--reward-scale", "10"], "rewards scaled by 10"),
+    "final_init_3e-4": (["--final-init", "3e-4"], "output layers initialised 10x smaller"),
+}
+
+
+def run_dir(variant: str, task: str, seed: int) -> Path:
+    return RUNS / variant / f"{task}_seed{seed}"
+
+
+def rows_of(path: Path) -> list[dict]:
+    file = path / "metrics.jsonl"
+    return [json.loads(line) for line in file.read_text().splitlines()] if file.is_file() else []
+
+
+def finished(path: Path, frames: int) -> bool:
+    return any(r["frames"] >= frames and "eval/return_mean" in r for r in rows_of(path))
+
+
+def summarise(rows: list[dict]) -> dict:
+    """The eval curve with the critic's calibration, and the worst the critic got during training."""
+    evals = [r for r in rows if "eval/return_mean" in r]
+    train = [r for r in rows if "train/q_mean" in r]
+    return {
+        "curve": [[r["frames"], round(r["eval/return_mean"], 1)] for r in evals],
+        "eval_q": [[r["frames"], round(r["eval/q_mean"], 2)] for r in evals],
+        "observed": [[r["frames"], round(r["eval/observed_return_mean"], 2)] for r in evals],
+        "final_return": round(evals[-1]["eval/return_mean"], 1),
+        "best_return": round(max(r["eval/return_mean"] for r in evals), 1),
+        "max_train_q": round(max((r["train/q_mean"] for r in train), default=float("nan")), 2),
+        "max_critic_loss": round(max((r["loss/critic"] for r in train), default=float("nan")), 4),
+        "diverged": any(r.get("diverged") for r in rows),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="cartpole_swingup")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--frames", type=int, default=100_000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--reuse", action="store_true", help="keep runs that already reached --frames")
+    parser.add_argument("--extra", nargs="*", default=[], help="flags added to every variant (a combination)")
+    parser.add_argument("--label", default="", help="suffix of the variants' names when --extra is given")
+    args = parser.parse_args()
+    if args.extra and not args.label:
+        parser.error("--extra needs --label, so that a combination does not overwrite the single variants")
+
+    jobs = [(v, s) for s in args.seeds for v in args.variants]
+    with ThreadPoolExecutor(args.jobs) as pool:
+        results = list(pool.map(lambda j: (j, run_one(j[0], args, j[1])), jobs))
+
+    previous = RESULTS / "paper_diagnosis.json"
+    table = json.loads(previous.read_text())["runs"] if previous.is_file() else {}
+    for (variant, seed), summary in results:
+        name = variant + args.label
+        entry = table.setdefault(name, {"flags": VARIANTS[variant][0] + args.extra,
+                                        "change": VARIANTS[variant][1] + (f"; with {' '.join(args.extra)}"
+                                                                          if args.extra else "")})
+        entry.setdefault("tasks", {}).setdefault(args.task, {})[f"seed{seed}"] = {"frames": args.frames,
+                                                                                   **summary}
+    write_result("paper_diagnosis", {"runs": table})
+
+
+def run_one(variant: str, args, seed: int) -> dict:
+    """Train one reference run (unless --reuse finds it finished) and summarise its metrics."""
+    path = run_dir(variant + args.label, args.task, seed)
+    if not (args.reuse and finished(path, args.frames)):
+        cmd = [sys.executable, str(HERE / "reference_ddpg.py"), "--task", args.task, "--seed", str(seed),
+               "--frames", str(args.frames), "--out", str(path), *VARIANTS[variant][0], *args.extra]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{variant}{args.label} {args.task} seed {seed} failed:\n{proc.stderr[-3000:]}")
+    return summarise(rows_of(path))
+
+
+if __name__ == "__main__":
+    main()

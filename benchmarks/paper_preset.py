@@ -1,0 +1,160 @@
+"""The `paper` preset beside the plain-PyTorch reference (`reference_ddpg.py`): same tasks, seeds and budget.
+
+Preset runs are `python -m ddpg_trl.train +task=TASK seed=S resume=auto` in fixed run directories and reference
+runs keep a checkpoint, so a stopped benchmark continues where it stopped when run again, and a larger
+`--frames` trains the same runs further. Runs go in parallel, one torch thread each, to
+`benchmarks/runs/paper_preset/{preset,reference}/TASK_seedS`. Results accumulate per task in
+`benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
+largest train-mode mean Q, the random policy's return, and the goals of each task.
+
+    python benchmarks/paper_preset.py --tasks cartpole_swingup --seeds 0 1 2 3 4 --frames 300000 [--jobs 2]
+    python benchmarks/paper_preset.py --tasks cheetah_run --frames 100000 --impls preset   # one side only
+    python benchmarks/paper_preset.py --tasks cartpole_swingup --frames 300000 --collect   # no training
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import RESULTS, write_result  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+RUNS = HERE / "runs" / "paper_preset"
+EVAL_EVERY = 10_000
+Q_LIMIT = 110.0  # the goal's bound on the train-mode mean Q (rewards in [0, 1] allow 100 at gamma 0.99)
+# The reference with the choices the preset makes where the paper is silent (docs/paper_preset.md).
+REFERENCE_FLAGS: list[str] = []
+
+
+def command(impl: str, task: str, seed: int, frames: int, run_dir: Path) -> list[str]:
+    if impl == "preset":
+        return [sys.executable, "-m", "ddpg_trl.train", f"+task={task}", "experiment=paper", f"seed={seed}",
+                f"total_frames={frames}", f"eval_every={EVAL_EVERY}", "eval_episodes=5", "checkpoint_every=50000",
+                "logger=none", "progress=false", "threads=1", "resume=auto", f"hydra.run.dir={run_dir}"]
+    return [sys.executable, str(HERE / "reference_ddpg.py"), "--task", task, "--seed", str(seed), "--frames",
+            str(frames), "--eval-every", str(EVAL_EVERY), "--out", str(run_dir), *REFERENCE_FLAGS]
+
+
+def rows_of(run_dir: Path) -> list[dict]:
+    path = run_dir / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
+def reached(run_dir: Path) -> int:
+    return max((r["frames"] for r in rows_of(run_dir) if "eval/return_mean" in r), default=-1)
+
+
+def run(impl: str, task: str, seed: int, frames: int) -> None:
+    run_dir = RUNS / impl / f"{task}_seed{seed}"
+    if reached(run_dir) >= frames:
+        return
+    proc = subprocess.run(command(impl, task, seed, frames, run_dir), cwd=REPO, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"{impl} {task} seed {seed} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)
+
+
+def seed_summary(run_dir: Path, frames: int) -> dict | None:
+    rows = [r for r in rows_of(run_dir) if r["frames"] <= frames]
+    evals = [r for r in rows if "eval/return_mean" in r]
+    if not evals:
+        return None
+    return {
+        "curve": [[r["frames"], round(r["eval/return_mean"], 1)] for r in evals],
+        "eval_q": [[r["frames"], round(r["eval/q_mean"], 2)] for r in evals],
+        "observed": [[r["frames"], round(r["eval/observed_return_mean"], 2)] for r in evals],
+        "frames": evals[-1]["frames"],
+        "final_return": round(evals[-1]["eval/return_mean"], 1),
+        "max_train_q": round(max((r["train/q_mean"] for r in rows if "train/q_mean" in r), default=0.0), 2),
+    }
+
+
+def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
+    """(median, min, max) over seeds of the eval return at every frame all seeds have reached."""
+    curves = [dict(map(tuple, s["curve"])) for s in seeds.values()]
+    common = sorted(set.intersection(*(set(c) for c in curves))) if curves else []
+    return {f: (statistics.median(c[f] for c in curves), min(c[f] for c in curves), max(c[f] for c in curves))
+            for f in common}
+
+
+def task_summary(task: str, seeds: list[int], frames: int, impls: list[str]) -> dict:
+    random_return = json.loads((REPO / "ddpg_trl" / "baselines" / "random_returns.json").read_text())["tasks"][task][
+        "return_mean"]
+    out: dict = {"frames": frames, "seeds": seeds, "random_return": round(random_return, 1), "impls": {}}
+    for impl in impls:
+        per_seed = {f"seed{s}": x for s in seeds if (x := seed_summary(RUNS / impl / f"{task}_seed{s}", frames))}
+        stats = spread(per_seed)
+        finals = [s["final_return"] for s in per_seed.values()]
+        out["impls"][impl] = {
+            "seeds": per_seed,
+            "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
+            "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
+            "max_curve": [[f, hi] for f, (_, _, hi) in stats.items()],
+            "median_final_return": statistics.median(finals) if finals else None,
+            "max_train_q": max((s["max_train_q"] for s in per_seed.values()), default=None),
+            "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
+        }
+    out["goals"] = goals(task, out)
+    return out
+
+
+def goals(task: str, summary: dict) -> dict:
+    """The issue's goals for this task, from the runs as far as they have got."""
+    result = {}
+    for impl, data in summary["impls"].items():
+        seeds = data["seeds"].values()
+        median = data["median_curve"]
+        mine = {"every_seed_above_random": bool(seeds) and all(s["final_return"] > summary["random_return"]
+                                                               for s in seeds),
+                "median_rises": len(median) > 2 and median[-1][1] > median[1][1]}
+        if task == "cartpole_swingup":
+            mine["max_train_q_below_110"] = data["max_train_q"] is not None and data["max_train_q"] <= Q_LIMIT
+            mine["median_700_by_300k"] = any(f <= 300_000 and m >= 700 for f, m in median)
+        result[impl] = mine
+    if {"preset", "reference"} <= set(summary["impls"]):
+        result["agreement"] = agreement(*(summary["impls"][k] for k in ("preset", "reference")))
+    return result
+
+
+def agreement(a: dict, b: dict) -> dict:
+    """Whether each median curve lies within the other's seed-to-seed spread, frame by frame."""
+    lo_a, hi_a = dict(map(tuple, a["min_curve"])), dict(map(tuple, a["max_curve"]))
+    lo_b, hi_b = dict(map(tuple, b["min_curve"])), dict(map(tuple, b["max_curve"]))
+    med_a, med_b = dict(map(tuple, a["median_curve"])), dict(map(tuple, b["median_curve"]))
+    frames = sorted(set(med_a) & set(med_b))
+    inside = [f for f in frames if lo_b[f] <= med_a[f] <= hi_b[f] and lo_a[f] <= med_b[f] <= hi_a[f]]
+    return {"frames_compared": len(frames), "frames_within_spread": len(inside),
+            "outside_at": [f for f in frames if f not in inside], "agree": bool(frames) and len(inside) == len(frames)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=["cartpole_swingup"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--frames", type=int, default=300_000)
+    parser.add_argument("--impls", nargs="+", default=["preset", "reference"], choices=["preset", "reference"])
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--collect", action="store_true", help="summarise the runs as they stand; train nothing")
+    args = parser.parse_args()
+
+    if not args.collect:
+        jobs = [(impl, task, seed) for task in args.tasks for seed in args.seeds for impl in args.impls]
+        with ThreadPoolExecutor(args.jobs) as pool:
+            list(pool.map(lambda j: run(*j, args.frames), jobs))
+
+    previous = RESULTS / "paper_preset.json"
+    tasks = json.loads(previous.read_text())["tasks"] if previous.is_file() else {}
+    for task in args.tasks:
+        tasks[task] = task_summary(task, args.seeds, args.frames, args.impls)
+    write_result("paper_preset", {"reference_flags": REFERENCE_FLAGS, "tasks": tasks})
+
+
+if __name__ == "__main__":
+    main()
