@@ -7,12 +7,14 @@ choices the paper leaves open changed. Runs go in parallel, one torch thread eac
 
     python benchmarks/paper_diagnosis.py [--task cartpole_swingup] [--seeds 0] [--frames 100000] [--jobs 2]
                                          [--variants baseline ou_dt_1 ...] [--reuse]
+    python benchmarks/paper_diagnosis.py --variants ou_dt_1 --extra='--target-mode train' --label +target_train
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -31,6 +33,11 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "ou_dt_1": (["--ou-dt", "1.0"], "OU time step 1 (correlation time ~7 steps instead of ~670)"),
     "wd_hidden": (["--wd-scope", "hidden"], "L2 on the critic's hidden layers only, not its output layer"),
     "wd_none": (["--wd-scope", "none"], "no L2 on the critic"),
+    "wd_unnormed": (["--wd-scope", "unnormed"], "L2 only on the critic's weight matrices not followed by batch "
+                                               "norm (joint and output layers)"),
+    "wd_decoupled": (["--wd-form", "decoupled"], "decoupled weight decay (AdamW: w <- w - lr * 1e-2 * w) "
+                                                  "instead of an L2 penalty through Adam"),
+    "bn_eps_1e-3": (["--bn-eps", "1e-3"], "batch norm epsilon 1e-3 (TensorFlow's and Keras's default)"),
     "bn_momentum_0.001": (["--bn-momentum", "0.001"], "running statistics decayed by 0.999 (TensorFlow-era)"),
     "bn_momentum_0.01": (["--bn-momentum", "0.01"], "running statistics decayed by 0.99"),
     "target_train": (["--target-mode", "train"], "target pass on the next states' batch statistics"),
@@ -79,7 +86,8 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--reuse", action="store_true", help="keep runs that already reached --frames")
-    parser.add_argument("--extra", nargs="*", default=[], help="flags added to every variant (a combination)")
+    parser.add_argument("--extra", type=shlex.split, default=[],
+                        help="flags added to every variant, as one string (a combination): --extra='--ou-dt 1'")
     parser.add_argument("--label", default="", help="suffix of the variants' names when --extra is given")
     args = parser.parse_args()
     if args.extra and not args.label:

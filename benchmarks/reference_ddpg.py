@@ -78,15 +78,14 @@ def _linear(fan_in: int, fan_out: int, bound: float | None = None) -> nn.Linear:
 class Actor(nn.Module):
     """BN(s) -> 400 -> BN -> ReLU -> 300 -> BN -> ReLU -> tanh output, scaled to [low, high]."""
 
-    def __init__(self, obs_dim, action_dim, low, high, hidden=(400, 300), bn=True, momentum=0.1,
-                 final_init=3e-3):
+    def __init__(self, obs_dim, action_dim, low, high, hidden=(400, 300), norm=None, final_init=3e-3):
         super().__init__()
-        layers: list[nn.Module] = [nn.BatchNorm1d(obs_dim, momentum=momentum)] if bn else []
+        layers: list[nn.Module] = [norm(obs_dim)] if norm else []
         width = obs_dim
         for h in hidden:
             layers.append(_linear(width, h))
-            if bn:
-                layers.append(nn.BatchNorm1d(h, momentum=momentum))
+            if norm:
+                layers.append(norm(h))
             layers.append(nn.ReLU())
             width = h
         layers.append(_linear(width, action_dim, final_init))
@@ -101,11 +100,11 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """BN(s) -> 400 -> BN -> ReLU, then concat(a) -> 300 -> ReLU -> 1 (the action joins the second layer)."""
 
-    def __init__(self, obs_dim, action_dim, hidden=(400, 300), bn=True, momentum=0.1, final_init=3e-3):
+    def __init__(self, obs_dim, action_dim, hidden=(400, 300), norm=None, final_init=3e-3):
         super().__init__()
         first = [_linear(obs_dim, hidden[0])]
-        if bn:
-            first = [nn.BatchNorm1d(obs_dim, momentum=momentum), *first, nn.BatchNorm1d(hidden[0], momentum=momentum)]
+        if norm:
+            first = [norm(obs_dim), *first, norm(hidden[0])]
         self.state = nn.Sequential(*first, nn.ReLU())
         self.joint = nn.Sequential(_linear(hidden[0] + action_dim, hidden[1]), nn.ReLU(),
                                    _linear(hidden[1], 1, final_init))
@@ -161,22 +160,31 @@ class OUNoise:
 
 class DDPG:
     def __init__(self, env: Env, args) -> None:
-        bn = not args.no_bn
-        self.actor = Actor(env.obs_dim, env.action_dim, env.low, env.high, bn=bn, momentum=args.bn_momentum,
-                           final_init=args.final_init)
-        self.critic = Critic(env.obs_dim, env.action_dim, bn=bn, momentum=args.bn_momentum,
-                             final_init=args.final_init)
+        def norm(width: int) -> nn.BatchNorm1d:
+            return nn.BatchNorm1d(width, momentum=args.bn_momentum, eps=args.bn_eps)
+
+        norm = None if args.no_bn else norm
+        self.actor = Actor(env.obs_dim, env.action_dim, env.low, env.high, norm=norm, final_init=args.final_init)
+        self.critic = Critic(env.obs_dim, env.action_dim, norm=norm, final_init=args.final_init)
         self.actor_target, self.critic_target = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for net in (self.actor_target, self.critic_target):
             net.requires_grad_(False)
         set_mode(False, self.actor, self.critic, self.actor_target, self.critic_target)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=args.actor_lr, fused=True)
         # L2 on the critic as a penalty in the loss: 0.5 * wd * sum(w^2) over the chosen weight matrices.
-        decayed = [m.weight for m in self.critic.modules() if isinstance(m, nn.Linear)]
-        if args.wd_scope == "hidden":
-            decayed = decayed[:-1]
-        self.decayed = decayed if args.wd_scope != "none" else []
+        # Scopes: every weight matrix; all but the output layer's; only those not followed by batch norm,
+        # whose scale the function depends on (the joint and output layers); none.
+        linears = [m for m in self.critic.modules() if isinstance(m, nn.Linear)]
+        scopes = {"all": linears, "hidden": linears[:-1], "none": [],
+                  "unnormed": linears if args.no_bn else [self.critic.joint[0], self.critic.joint[2]]}
+        self.decayed = [m.weight for m in scopes[args.wd_scope]]
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=args.critic_lr, fused=True)
+        if args.wd_form == "decoupled":  # w <- w - lr * wd * w beside Adam's step, not through its moments
+            ids = {id(w) for w in self.decayed}
+            groups = [{"params": self.decayed, "weight_decay": args.critic_wd},
+                      {"params": [p for p in self.critic.parameters() if id(p) not in ids], "weight_decay": 0.0}]
+            self.critic_opt = torch.optim.AdamW(groups, lr=args.critic_lr, fused=True)
+            self.decayed = []
         self.args = args
 
     @torch.no_grad()
@@ -366,14 +374,18 @@ def parser() -> argparse.ArgumentParser:
     # where the paper is silent; defaults are what the preset did when the issue was filed
     p.add_argument("--ou-dt", type=float, default=0.01, help="OU time step (TorchRL's default 0.01)")
     p.add_argument("--bn-momentum", type=float, default=0.1, help="running-statistics momentum (PyTorch's 0.1)")
+    p.add_argument("--bn-eps", type=float, default=1e-5, help="batch norm's epsilon (PyTorch's 1e-5)")
     p.add_argument("--target-mode", choices=["eval", "train"], default="eval",
                    help="batch norm in the target pass: running statistics (eval) or the batch's (train)")
     p.add_argument("--actor-critic-mode", choices=["eval", "train"], default="train",
                    help="batch norm of the critic inside the actor's loss")
     p.add_argument("--target-buffers", choices=["soft", "copy", "none"], default="soft",
                    help="target BN statistics: soft-updated with tau, copied, or left alone")
-    p.add_argument("--wd-scope", choices=["all", "hidden", "none"], default="all",
-                   help="critic weight matrices under L2: all, all but the output layer, none")
+    p.add_argument("--wd-scope", choices=["all", "hidden", "unnormed", "none"], default="all",
+                   help="critic weight matrices under L2: all, all but the output layer, those not followed by "
+                        "batch norm, none")
+    p.add_argument("--wd-form", choices=["coupled", "decoupled"], default="coupled",
+                   help="L2 as a penalty in the critic's loss (coupled, through Adam) or decoupled (AdamW)")
     p.add_argument("--reward-scale", type=float, default=1.0)
     return p
 

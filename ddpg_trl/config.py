@@ -140,6 +140,10 @@ def validate(cfg) -> None:
     gamma = OmegaConf.select(cfg, "loss.gamma")
     if gamma is not None:
         checks.append((0 <= gamma <= 1, f"loss.gamma must lie in [0, 1], got {gamma}"))
+    statistics = OmegaConf.select(cfg, "loss.target_statistics")
+    if statistics is not None:
+        checks.append((statistics in ("batch", "running"),
+                       f"loss.target_statistics must be one of batch, running, got {statistics!r}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
         from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set

@@ -1,9 +1,11 @@
 """DDPG's loss: TorchRL's ``DDPGLoss`` with target networks that never touch batch-norm statistics.
 
 ``DDPGLoss`` evaluates the target networks through the shared module structure with the target
-parameters and buffers swapped in. If the networks are in train mode at that moment, batch norm both uses
-the batch's statistics and writes them into the target's running buffers. Here the target pass runs in
-eval mode: targets use their own (softly updated) running statistics and leave them untouched.
+parameters and buffers swapped in. If the networks are in plain train mode at that moment, batch norm both
+uses the batch's statistics and writes them into the target's running buffers. Here the target pass
+normalises either with the next states' batch statistics (``target_statistics="batch"``, the way the
+online critic it is compared with is trained) or with the targets' own softly updated running statistics
+(``"running"``, eval mode); either way it leaves every running buffer untouched.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import contextlib
 from collections.abc import Iterator, Sequence
 
 from torch import nn
+from torch.nn.modules.batchnorm import _BatchNorm
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.value import TD0Estimator
 
@@ -41,20 +44,58 @@ def module_mode(training: bool, *modules: nn.Module) -> Iterator[None]:
             module.training = was_training
 
 
-class EvalModeTD0Estimator(TD0Estimator):
-    """TD(0) target ``r + gamma * (1 - terminated) * Q'(s', mu'(s'))`` computed with the networks in eval mode.
+@contextlib.contextmanager
+def batch_statistics(*modules: nn.Module) -> Iterator[None]:
+    """Normalise with each batch's own statistics without recording them: every batch-norm layer of
+    ``modules`` runs in train mode with its running buffers (and their counter) left as they are.
+
+    Example:
+        >>> import torch
+        >>> net = nn.BatchNorm1d(3).eval()
+        >>> with batch_statistics(net):
+        ...     out = net(torch.randn(8, 3) + 5.0)
+        >>> net.running_mean.abs().max().item(), net.training
+        (0.0, False)
+    """
+    norms = [m for root in modules for m in root.modules() if isinstance(m, _BatchNorm)]
+    saved = [(m, m.training, m.track_running_stats) for m in norms]
+    for m in norms:
+        # Train mode without tracking: torch passes no running buffers, so it uses and records nothing.
+        m.train(True)
+        m.track_running_stats = False
+    try:
+        yield
+    finally:
+        for m, training, track in saved:
+            m.training, m.track_running_stats = training, track
+
+
+TARGET_STATISTICS = ("batch", "running")
+
+
+class TargetTD0Estimator(TD0Estimator):
+    """TD(0) target ``r + gamma * (1 - terminated) * Q'(s', mu'(s'))`` whose target pass leaves batch-norm
+    statistics untouched.
 
     Args:
+        target_statistics: what the target networks' batch norm normalises with: ``"batch"``, the next
+            states' batch statistics, or ``"running"``, the targets' running statistics (eval mode).
         target_bounds: ``(low, high)`` to clamp every target into, or ``None`` (no clamp).
         **kwargs: ``TD0Estimator``'s arguments (``gamma``, ``value_network``, ...).
     """
 
-    def __init__(self, *, target_bounds: tuple[float, float] | None = None, **kwargs) -> None:
+    def __init__(self, *, target_statistics: str = "running", target_bounds: tuple[float, float] | None = None,
+                 **kwargs) -> None:
+        if target_statistics not in TARGET_STATISTICS:
+            raise ValueError(f"loss.target_statistics must be one of {', '.join(TARGET_STATISTICS)}, "
+                             f"got {target_statistics!r}")
         super().__init__(**kwargs)
-        self.target_bounds = target_bounds
+        self.target_statistics, self.target_bounds = target_statistics, target_bounds
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
-        with module_mode(False, self.value_network):
+        mode = (batch_statistics(self.value_network) if self.target_statistics == "batch"
+                else module_mode(False, self.value_network))
+        with mode:
             target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
                                             **kwargs)
         if self.target_bounds is not None:
@@ -94,6 +135,7 @@ def make_ddpg_loss(
     delay_value: bool = True,
     loss_function: str = "l2",
     reward_bounds: Sequence[float] | None = None,
+    target_statistics: str = "running",
 ) -> DDPGLoss:
     """Build ``DDPGLoss`` with its TD(0) value estimator.
 
@@ -108,6 +150,9 @@ def make_ddpg_loss(
             targets are then clamped to ``[low, high] / (1 - gamma)``, the discounted returns such rewards can
             add up to, so an overestimating target critic cannot push the critic past them. Default ``None``
             (no clamp, as in the paper).
+        target_statistics: what batch norm in the target pass normalises with: ``"batch"``, the next
+            states' batch statistics (as the online critic is trained), or ``"running"``, the target
+            networks' running statistics. The paper does not say. Either way no running buffer changes.
 
     Example:
         >>> loss = make_ddpg_loss(actor_network=actor, value_network=critic)  # doctest: +SKIP
@@ -117,7 +162,8 @@ def make_ddpg_loss(
                     delay_value=delay_value)
     # TorchRL's TD(0) estimator and keys, with the target pass in eval mode.
     target_bounds = None if reward_bounds is None else discounted_bounds(reward_bounds, gamma)
-    estimator = EvalModeTD0Estimator(gamma=gamma, value_network=loss.actor_critic, target_bounds=target_bounds)
+    estimator = TargetTD0Estimator(gamma=gamma, value_network=loss.actor_critic, target_bounds=target_bounds,
+                                   target_statistics=target_statistics)
     keys = loss.tensor_keys
     estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
                        terminated=keys.terminated)

@@ -74,6 +74,8 @@ CASES = [
      ["optim.actor.lr must be positive"]),
     ("negative learning rate", "train", ["+task=pendulum", "optim.critic.lr=-1e-3"], None,
      ["optim.critic.lr must be positive"]),
+    ("unknown target statistics", "train", ["+task=pendulum", "loss.target_statistics=train"], None,
+     ["loss.target_statistics must be one of batch, running, got 'train'"]),
     ("learning-rate scale above one", "train", ["+task=pendulum", "optim.final_lr_scale=2"], None,
      ["optim.final_lr_scale must lie in [0, 1]"]),
     ("trainer's learning-rate scale below zero", "train", ["+task=pendulum", "trainer.final_lr_scale=-1"], None,

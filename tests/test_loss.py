@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from ddpg_trl.loss import module_mode
+from ddpg_trl.loss import batch_statistics, module_mode
 from tests.conftest import build, compose_config, fill
 
 
@@ -11,17 +11,22 @@ def _buffers(params):
     return {k: v.clone() for k, v in params.items(True, True) if "running" in str(k)}
 
 
-def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path):
-    trainer = build(tmp_path)
+@pytest.mark.parametrize("statistics", ["running", "batch"])
+def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path, statistics):
+    trainer = build(tmp_path, f"loss.target_statistics={statistics}")
     batch = fill(trainer)
     batch["next", "terminated"][:8] = True  # no bootstrapping there
     loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    for _ in range(20):  # move the online running statistics away from the targets' initial 0 and 1
+        trainer.update(batch.clone())
     with module_mode(True, actor, critic):
         target = loss(batch.clone())["target_value"]
 
     nxt = batch["next"].clone()
+    # "running": eval mode, the targets' own running statistics; "batch": the statistics of these s'.
+    mode = module_mode(False, actor, critic) if statistics == "running" else batch_statistics(actor, critic)
     with torch.no_grad(), loss.target_actor_network_params.to_module(actor), \
-            loss.target_value_network_params.to_module(critic), module_mode(False, actor, critic):
+            loss.target_value_network_params.to_module(critic), mode:
         q_next = critic(actor(nxt))["state_action_value"]
     not_done = (~batch["next", "terminated"]).float()
     expected = batch["next", "reward"] + 0.99 * not_done * q_next
@@ -84,8 +89,9 @@ def test_n_step_returns_that_reach_a_terminal_state_do_not_bootstrap(tmp_path):
     assert stored["next", "terminated"][end - 2].item() and stored["steps_to_next_obs"][end - 2].item() == 3
 
 
-def test_target_pass_never_updates_target_running_statistics(tmp_path):
-    trainer = build(tmp_path)  # paper preset: batch norm on
+@pytest.mark.parametrize("statistics", ["running", "batch"])
+def test_target_pass_never_updates_target_running_statistics(tmp_path, statistics):
+    trainer = build(tmp_path, f"loss.target_statistics={statistics}")  # paper preset: batch norm on
     batch = fill(trainer)
     loss = trainer.loss
     target_before = {**_buffers(loss.target_actor_network_params), **_buffers(loss.target_value_network_params)}
@@ -179,6 +185,23 @@ def test_a_learning_rate_scaled_to_zero_stops_learning(tmp_path):
     trainer.frames = 600
     trainer.update(batch)
     assert not all(torch.equal(a, b) for a, b in zip(before, trainer.actor.parameters()))
+
+
+def test_batch_statistics_normalise_by_the_batch_and_record_nothing():
+    norm = torch.nn.BatchNorm1d(2).eval()
+    x = torch.tensor([[1.0, 10.0], [3.0, 30.0]])
+    before = {k: v.clone() for k, v in norm.state_dict().items()}
+    with batch_statistics(norm):
+        out = norm(x)
+    assert torch.allclose(out, torch.tensor([[-1.0, -1.0], [1.0, 1.0]]), atol=1e-3)  # the batch's mean and var
+    assert all(torch.equal(before[k], v) for k, v in norm.state_dict().items())  # counter included
+    assert not norm.training and norm.track_running_stats
+    assert torch.allclose(norm(x), x / (1 + 1e-5) ** 0.5)  # eval mode again: running mean 0, var 1
+
+
+def test_an_unknown_target_statistics_value_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="loss.target_statistics must be one of batch, running"):
+        build(tmp_path, "loss.target_statistics=train")
 
 
 def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
