@@ -3,7 +3,8 @@
 Every variant is ``benchmarks/reference_ddpg.py`` with the paper's hyperparameters and one (or a few) of the
 choices the paper leaves open changed. Runs go in parallel, one torch thread each, to
 ``benchmarks/runs/paper_diagnosis/VARIANT/TASK_seedN``; results accumulate in
-``benchmarks/results/paper_diagnosis.json`` (a rerun of some variants keeps the others' figures).
+``benchmarks/results/paper_diagnosis.json`` under ``TASK_seedN_FRAMESk`` (a rerun of some variants keeps the
+others' figures). A run already there continues from its checkpoint to a larger ``--frames``.
 
     python benchmarks/paper_diagnosis.py [--task cartpole_swingup] [--seeds 0] [--frames 100000] [--jobs 2]
                                          [--variants baseline ou_dt_1 ...] [--reuse]
@@ -62,8 +63,9 @@ def finished(path: Path, frames: int) -> bool:
     return any(r["frames"] >= frames and "eval/return_mean" in r for r in rows_of(path))
 
 
-def summarise(rows: list[dict]) -> dict:
-    """The eval curve with the critic's calibration, and the worst the critic got during training."""
+def summarise(rows: list[dict], frames: int) -> dict:
+    """The eval curve up to ``frames`` with the critic's calibration, and the worst the critic got in training."""
+    rows = [r for r in rows if r["frames"] <= frames]
     evals = [r for r in rows if "eval/return_mean" in r]
     train = [r for r in rows if "train/q_mean" in r]
     return {
@@ -74,6 +76,8 @@ def summarise(rows: list[dict]) -> dict:
         "best_return": round(max(r["eval/return_mean"] for r in evals), 1),
         "max_train_q": round(max((r["train/q_mean"] for r in train), default=float("nan")), 2),
         "max_critic_loss": round(max((r["loss/critic"] for r in train), default=float("nan")), 4),
+        "final_critic_loss": round(train[-1]["loss/critic"], 4) if train else None,
+        "final_action_saturation": train[-1].get("train/action_saturation") if train else None,
         "diverged": any(r.get("diverged") for r in rows),
     }
 
@@ -104,8 +108,7 @@ def main() -> None:
         entry = table.setdefault(name, {"flags": VARIANTS[variant][0] + args.extra,
                                         "change": VARIANTS[variant][1] + (f"; with {' '.join(args.extra)}"
                                                                           if args.extra else "")})
-        entry.setdefault("tasks", {}).setdefault(args.task, {})[f"seed{seed}"] = {"frames": args.frames,
-                                                                                   **summary}
+        entry.setdefault("results", {})[f"{args.task}_seed{seed}_{args.frames // 1000}k"] = summary
     write_result("paper_diagnosis", {"runs": table})
 
 
@@ -118,7 +121,7 @@ def run_one(variant: str, args, seed: int) -> dict:
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"{variant}{args.label} {args.task} seed {seed} failed:\n{proc.stderr[-3000:]}")
-    return summarise(rows_of(path))
+    return summarise(rows_of(path), args.frames)
 
 
 if __name__ == "__main__":

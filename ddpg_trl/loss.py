@@ -84,7 +84,7 @@ class TargetTD0Estimator(TD0Estimator):
         **kwargs: ``TD0Estimator``'s arguments (``gamma``, ``value_network``, ...).
     """
 
-    def __init__(self, *, target_statistics: str = "running", target_bounds: tuple[float, float] | None = None,
+    def __init__(self, *, target_statistics: str = "batch", target_bounds: tuple[float, float] | None = None,
                  **kwargs) -> None:
         if target_statistics not in TARGET_STATISTICS:
             raise ValueError(f"loss.target_statistics must be one of {', '.join(TARGET_STATISTICS)}, "
@@ -135,7 +135,7 @@ def make_ddpg_loss(
     delay_value: bool = True,
     loss_function: str = "l2",
     reward_bounds: Sequence[float] | None = None,
-    target_statistics: str = "running",
+    target_statistics: str = "batch",
 ) -> DDPGLoss:
     """Build ``DDPGLoss`` with its TD(0) value estimator.
 
@@ -152,7 +152,8 @@ def make_ddpg_loss(
             (no clamp, as in the paper).
         target_statistics: what batch norm in the target pass normalises with: ``"batch"``, the next
             states' batch statistics (as the online critic is trained), or ``"running"``, the target
-            networks' running statistics. The paper does not say. Either way no running buffer changes.
+            networks' running statistics. The paper does not say; ``"batch"`` (the default) keeps the critic
+            from diverging (docs/paper_preset.md). Either way no running buffer changes.
 
     Example:
         >>> loss = make_ddpg_loss(actor_network=actor, value_network=critic)  # doctest: +SKIP

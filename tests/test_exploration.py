@@ -62,3 +62,31 @@ def test_noise_anneals_by_collected_frames(tmp_path):
     trainer.train()
     assert trainer.frames == 300
     assert trainer.exploration.eps.item() == pytest.approx(0.5, abs=1e-4)
+
+
+def test_ou_noise_of_the_paper_preset_has_the_stationary_variance_and_autocorrelation_of_its_time_step():
+    # The discretised process x' = x + theta * (mu - x) * dt + sigma * sqrt(dt) * N(0, 1) has lag-1
+    # autocorrelation 1 - theta * dt and stationary std sigma / sqrt(theta * (2 - theta * dt)). The preset's own
+    # OU module drives 512 independent chains for 8 correlation times 1 / (theta * dt), then is measured
+    # across chains.
+    from hydra.utils import instantiate
+    from tensordict import TensorDict
+    from torchrl.data import Bounded
+
+    from tests.conftest import compose_config
+
+    cfg = compose_config(["+task=cartpole_swingup"]).exploration
+    theta, sigma, dt = cfg.theta, cfg.sigma, cfg.dt
+    chains = 512
+    ou = instantiate(cfg)(spec=Bounded(-100.0, 100.0, shape=(chains, 1)), safe=False)  # no clipping
+    td = TensorDict({"action": torch.zeros(chains, 1), "is_init": torch.ones(chains, 1, dtype=torch.bool)},
+                    [chains])
+    states = []
+    for _ in range(int(8 / (theta * dt)) + 1):
+        td["action"] = torch.zeros(chains, 1)
+        td = ou(td)
+        td["is_init"] = torch.zeros(chains, 1, dtype=torch.bool)
+        states = [*states[-1:], td["action"].squeeze(-1).numpy().copy()]
+    previous, x = states
+    assert x.std() == pytest.approx(sigma / np.sqrt(theta * (2 - theta * dt)), rel=0.15)
+    assert float(np.corrcoef(previous, x)[0, 1]) == pytest.approx(1 - theta * dt, abs=0.05)

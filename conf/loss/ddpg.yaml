@@ -6,4 +6,4 @@ delay_actor: true
 delay_value: true
 loss_function: l2
 reward_bounds: null       # [low, high] of every reward: clamp TD targets to [low, high] / (1 - gamma)
-target_statistics: running   # batch norm in the target pass: running (the targets' own statistics) or batch (s' batch)
+target_statistics: batch     # batch norm in the target pass: batch (statistics of the s' batch) or running (the targets' own)
