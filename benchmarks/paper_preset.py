@@ -31,7 +31,7 @@ RUNS = HERE / "runs" / "paper_preset"
 EVAL_EVERY = 10_000
 Q_LIMIT = 110.0  # the goal's bound on the train-mode mean Q (rewards in [0, 1] allow 100 at gamma 0.99)
 # The reference with the choices the preset makes where the paper is silent (docs/paper_preset.md).
-REFERENCE_FLAGS: list[str] = []
+REFERENCE_FLAGS = ["--target-mode", "train", "--wd-form", "decoupled", "--ou-dt", "1.0"]
 
 
 def command(impl: str, task: str, seed: int, frames: int, run_dir: Path) -> list[str]:

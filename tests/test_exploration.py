@@ -26,7 +26,8 @@ def _lag1_autocorrelation(x):
 
 
 def test_ou_noise_is_temporally_correlated_and_resets_at_episode_start(tmp_path):
-    trainer = build(tmp_path, *SMALL, "exploration.sigma=0.6")
+    # A slow process (TorchRL's time step 0.01) makes the restart at each episode start stand out.
+    trainer = build(tmp_path, *SMALL, "exploration.sigma=0.6", "exploration.dt=0.01")
     batch, noise = _collected_noise(trainer)
     starts = batch["is_init"].squeeze(-1).numpy()
     assert starts.sum() == 30  # 1500 frames of 50-step episodes

@@ -66,7 +66,7 @@ def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_p
     with module_mode(True, actor, critic):
         target = loss(batch.clone())["target_value"]
     with torch.no_grad(), loss.target_actor_network_params.to_module(actor), \
-            loss.target_value_network_params.to_module(critic), module_mode(False, actor, critic):
+            loss.target_value_network_params.to_module(critic), batch_statistics(actor, critic):  # the default
         q_next = critic(actor(batch["next"].clone()))["state_action_value"]
     discount = gamma ** batch["steps_to_next_obs"].float().view_as(batch["next", "reward"])
     expected = batch["next", "reward"] + discount * (~batch["next", "terminated"]).float() * q_next
@@ -213,6 +213,25 @@ def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
     assert all(g["weight_decay"] == 0.0 for g in trainer.actor_optimizer.param_groups)
     everything = build(tmp_path / "all", "optim.decay_biases_and_norms=true").critic_optimizer.param_groups
     assert len(everything) == 1 and everything[0]["weight_decay"] == 1e-2
+
+
+def test_critic_weight_decay_is_decoupled_from_adams_moments(tmp_path):
+    # With no gradient from the loss, decoupled decay shrinks each weight matrix by exactly lr * wd per step
+    # and leaves the biases alone; an L2 term through Adam would instead be normalised into a full lr-sized
+    # step towards zero.
+    trainer = build(tmp_path)
+    optimizer = trainer.critic_optimizer
+    decayed, free = optimizer.param_groups
+    lr, wd = decayed["lr"], decayed["weight_decay"]
+    before = [p.detach().clone() for p in trainer.critic.parameters()]
+    for p in trainer.critic.parameters():
+        p.grad = torch.zeros_like(p)
+    optimizer.step()
+    shrunk = {id(p) for p in decayed["params"]}
+    for old, p in zip(before, trainer.critic.parameters()):
+        expected = old * (1 - lr * wd) if id(p) in shrunk else old
+        assert torch.allclose(p.detach(), expected, rtol=0, atol=1e-9)
+    assert any(not torch.equal(old, p) for old, p in zip(before, trainer.critic.parameters()))
 
 
 def test_no_target_net_ablation_bootstraps_from_the_online_networks(tmp_path):

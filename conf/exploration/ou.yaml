@@ -6,7 +6,7 @@ _partial_: true
 theta: 0.15
 sigma: 0.2
 mu: 0.0
-dt: 0.01
+dt: 1.0                   # one unit per agent step: correlation time ~7 steps (TorchRL's 0.01: ~670)
 eps_init: 1.0
 eps_end: 1.0
 annealing_num_steps: ${total_frames}
