@@ -17,6 +17,7 @@ beside the preset.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import math
@@ -118,6 +119,20 @@ def set_mode(training: bool, *modules: nn.Module) -> None:
         m.train(training)
 
 
+@contextlib.contextmanager
+def untracked_statistics(*modules: nn.Module):
+    """Batch norm that reads its running statistics in eval mode and never writes them (in train mode it
+    normalises with the batch's own): the target networks' statistics move by the soft update alone."""
+    norms = [m for root in modules for m in root.modules() if isinstance(m, nn.BatchNorm1d)]
+    for m in norms:
+        m.track_running_stats = False
+    try:
+        yield
+    finally:
+        for m in norms:
+            m.track_running_stats = True
+
+
 # -- replay and noise ---------------------------------------------------------------------------------------
 
 class Replay:
@@ -195,14 +210,23 @@ class DDPG:
     def q(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         return self.critic(torch.from_numpy(obs), torch.from_numpy(action)).numpy()
 
+    def _actor_loss(self, obs):
+        set_mode(True, self.actor)
+        set_mode(self.args.actor_critic_mode == "train", self.critic)
+        mu = self.actor(obs)
+        return mu, -self.critic(obs, mu).mean()
+
     def update(self, batch) -> dict[str, float]:
         a = self.args
         obs, action, reward, next_obs = batch
         # Target: r + gamma * Q'(s', mu'(s')); dm_control tasks never terminate, so it always bootstraps.
-        with torch.no_grad():
+        with torch.no_grad(), untracked_statistics(self.actor_target, self.critic_target):
             set_mode(a.target_mode == "train", self.actor_target, self.critic_target)
             y = a.reward_scale * reward + a.gamma * self.critic_target(next_obs, self.actor_target(next_obs))
             set_mode(False, self.actor_target, self.critic_target)
+        if a.actor_step == "before":  # the actor's gradient through the critic as it was before this update
+            mu, actor_loss = self._actor_loss(obs)
+            grads = torch.autograd.grad(actor_loss, list(self.actor.parameters()))
         set_mode(True, self.critic)
         q = self.critic(obs, action)
         critic_loss = ((q - y) ** 2).mean()
@@ -211,12 +235,13 @@ class DDPG:
         (critic_loss + penalty).backward()
         self.critic_opt.step()
 
-        set_mode(True, self.actor)
-        set_mode(a.actor_critic_mode == "train", self.critic)
-        mu = self.actor(obs)
-        actor_loss = -self.critic(obs, mu).mean()
         self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()  # the critic's gradients from this pass are cleared before its next step
+        if a.actor_step == "before":
+            for param, grad in zip(self.actor.parameters(), grads):
+                param.grad = grad
+        else:  # the paper's Algorithm 1: through the critic just updated
+            mu, actor_loss = self._actor_loss(obs)
+            actor_loss.backward()  # the critic's gradients from this pass are cleared before its next step
         self.actor_opt.step()
         set_mode(False, self.actor, self.critic)
 
@@ -379,6 +404,10 @@ def parser() -> argparse.ArgumentParser:
                    help="batch norm in the target pass: running statistics (eval) or the batch's (train)")
     p.add_argument("--actor-critic-mode", choices=["eval", "train"], default="train",
                    help="batch norm of the critic inside the actor's loss")
+    p.add_argument("--actor-step", choices=["after", "before"], default="after",
+                   help="the critic the actor's gradient goes through: the one just updated (after, the paper's "
+                        "Algorithm 1) or the one before this update (before: both losses from one pass, as the "
+                        "preset's DDPGLoss)")
     p.add_argument("--target-buffers", choices=["soft", "copy", "none"], default="soft",
                    help="target BN statistics: soft-updated with tau, copied, or left alone")
     p.add_argument("--wd-scope", choices=["all", "hidden", "unnormed", "none"], default="all",

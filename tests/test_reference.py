@@ -1,0 +1,90 @@
+"""The `paper` preset's update is the paper's algorithm: from the same weights and batches, the TorchRL-built
+trainer and the plain-PyTorch reference (``benchmarks/reference_ddpg.py``, no TorchRL code) end in the same
+networks, targets, batch-norm statistics and losses."""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+
+import pytest
+import torch
+from torch import nn
+
+from tests.conftest import REPO, build, fill
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _tensors(module: nn.Module) -> list[torch.Tensor]:
+    """Parameters and buffers in layer order, without the action-scaling constants (not learned)."""
+    skip = ("action_low", "action_high", "scale", "centre")
+    return [v for k, v in module.state_dict().items() if not k.endswith(skip)]
+
+
+def _copy_into(source: nn.Module, target: nn.Module) -> None:
+    keys = [k for k in target.state_dict() if not k.endswith(("scale", "centre"))]
+    values = _tensors(source)
+    assert [tuple(v.shape) for v in values] == [tuple(target.state_dict()[k].shape) for k in keys]
+    target.load_state_dict(dict(zip(keys, values)), strict=False)
+
+
+def _target_copy(loss, params, network: nn.Module) -> nn.Module:
+    """The target network as a module: ``network`` with the loss's target parameters swapped in."""
+    with params.to_module(network):
+        return copy.deepcopy(network)
+
+
+@pytest.fixture(scope="module")
+def agents(tmp_path_factory):
+    """The paper preset's trainer and a reference agent with the preset's open choices, same weights."""
+    reference = _load("reference_ddpg")
+    flags = _load("paper_preset").REFERENCE_FLAGS
+    trainer = build(tmp_path_factory.mktemp("preset"))
+    args = reference.parser().parse_args(["--out", "unused", *flags, "--actor-step", "before"])
+    agent = reference.DDPG(reference.Env("cartpole_swingup", seed=0), args)
+    _copy_into(trainer.actor, agent.actor)
+    _copy_into(trainer.critic, agent.critic)
+    agent.actor_target, agent.critic_target = copy.deepcopy(agent.actor), copy.deepcopy(agent.critic)
+    # A new optimiser over the copied parameters' state: both start from fresh moments.
+    agent.critic_opt.state.clear()
+    agent.actor_opt.state.clear()
+    return trainer, agent
+
+
+def test_preset_update_equals_the_reference_update(agents):
+    trainer, agent = agents
+    torch.manual_seed(1)
+    fill(trainer, 500)  # 500 steps of one episode: nothing terminates, both bootstrap every target
+    for _ in range(3):
+        batch = trainer.buffer.sample()
+        ours = trainer.update(batch)
+        theirs = agent.update((batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
+                               batch["next", "observation"]))
+        assert ours["loss/critic"] == pytest.approx(theirs["loss/critic"], rel=1e-4)
+        assert ours["loss/actor"] == pytest.approx(theirs["loss/actor"], rel=1e-4)
+        assert ours["train/q_mean"] == pytest.approx(theirs["train/q_mean"], rel=1e-4, abs=1e-6)
+
+    loss = trainer.loss
+    pairs = {
+        "actor": (trainer.actor, agent.actor),
+        "critic": (trainer.critic, agent.critic),
+        "target actor": (_target_copy(loss, loss.target_actor_network_params, loss.actor_network),
+                         agent.actor_target),
+        "target critic": (_target_copy(loss, loss.target_value_network_params, loss.value_network),
+                          agent.critic_target),
+    }
+    # Three Adam steps move a weight by up to 3e-3; atol 2e-5 is far below that yet above the float noise of
+    # parameters whose gradient is nearly zero (the input batch norm's shift, which the next one cancels).
+    for name, (mine, reference) in pairs.items():
+        for i, (a, b) in enumerate(zip(_tensors(mine), _tensors(reference), strict=True)):
+            assert torch.allclose(a.double(), b.double(), rtol=1e-4, atol=2e-5), f"{name}: tensor {i} differs"
+    # The weights did move: the comparison is not between two untouched copies.
+    moved = agent.critic.joint[0].weight - _target_copy(loss, loss.target_value_network_params,
+                                                        loss.value_network).module.joint_layers[0].weight
+    assert moved.abs().max() > 1e-5
