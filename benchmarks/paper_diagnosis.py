@@ -47,6 +47,8 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "no_bn": (["--no-bn"], "no batch normalization"),
     "reward_x10": (["--reward-scale", "10"], "rewards scaled by 10"),
     "final_init_3e-4": (["--final-init", "3e-4"], "output layers initialised 10x smaller"),
+    "actor_step_before": (["--actor-step", "before"], "the actor's gradient through the critic before this "
+                                                      "update's critic step (as the preset's DDPGLoss)"),
 }
 
 

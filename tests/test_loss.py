@@ -107,6 +107,22 @@ def test_target_pass_never_updates_target_running_statistics(tmp_path, statistic
     assert any(not torch.equal(v, online_after[k]) for k, v in online_before.items())
 
 
+@pytest.mark.parametrize("statistics", ["running", "batch"])
+def test_only_the_running_target_pass_reads_the_targets_running_statistics(tmp_path, statistics):
+    # So with the preset's "batch" the soft update of the targets' batch-norm buffers cannot change learning.
+    trainer = build(tmp_path, f"loss.target_statistics={statistics}")
+    batch = fill(trainer)
+    loss = trainer.loss
+    with module_mode(True, trainer.actor, trainer.critic):
+        before = loss(batch.clone())["target_value"]
+        for params in (loss.target_actor_network_params, loss.target_value_network_params):
+            for key, value in params.items(True, True):
+                if key[-1] in ("running_mean", "running_var"):
+                    value.data.copy_(torch.rand_like(value) * 3 + 0.5)
+        after = loss(batch.clone())["target_value"]
+    assert torch.equal(before, after) == (statistics == "batch")
+
+
 def test_acting_and_evaluation_leave_running_statistics_alone(tmp_path):
     trainer = build(tmp_path)
     before = _buffers(trainer.loss.actor_network_params)
