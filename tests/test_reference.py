@@ -34,7 +34,7 @@ def _copy_into(source: nn.Module, target: nn.Module) -> None:
     target.load_state_dict(dict(zip(keys, values)), strict=False)
 
 
-def _target_copy(loss, params, network: nn.Module) -> nn.Module:
+def _target_copy(params, network: nn.Module) -> nn.Module:
     """The target network as a module: ``network`` with the loss's target parameters swapped in."""
     with params.to_module(network):
         return copy.deepcopy(network)
@@ -51,9 +51,6 @@ def agents(tmp_path_factory):
     _copy_into(trainer.actor, agent.actor)
     _copy_into(trainer.critic, agent.critic)
     agent.actor_target, agent.critic_target = copy.deepcopy(agent.actor), copy.deepcopy(agent.critic)
-    # A new optimiser over the copied parameters' state: both start from fresh moments.
-    agent.critic_opt.state.clear()
-    agent.actor_opt.state.clear()
     return trainer, agent
 
 
@@ -74,10 +71,8 @@ def test_preset_update_equals_the_reference_update(agents):
     pairs = {
         "actor": (trainer.actor, agent.actor),
         "critic": (trainer.critic, agent.critic),
-        "target actor": (_target_copy(loss, loss.target_actor_network_params, loss.actor_network),
-                         agent.actor_target),
-        "target critic": (_target_copy(loss, loss.target_value_network_params, loss.value_network),
-                          agent.critic_target),
+        "target actor": (_target_copy(loss.target_actor_network_params, loss.actor_network), agent.actor_target),
+        "target critic": (_target_copy(loss.target_value_network_params, loss.value_network), agent.critic_target),
     }
     # Three Adam steps move a weight by up to 3e-3; atol 2e-5 is far below that yet above the float noise of
     # parameters whose gradient is nearly zero (the input batch norm's shift, which the next one cancels).
@@ -85,6 +80,5 @@ def test_preset_update_equals_the_reference_update(agents):
         for i, (a, b) in enumerate(zip(_tensors(mine), _tensors(reference), strict=True)):
             assert torch.allclose(a.double(), b.double(), rtol=1e-4, atol=2e-5), f"{name}: tensor {i} differs"
     # The weights did move: the comparison is not between two untouched copies.
-    moved = agent.critic.joint[0].weight - _target_copy(loss, loss.target_value_network_params,
-                                                        loss.value_network).module.joint_layers[0].weight
+    moved = agent.critic.joint[0].weight - pairs["target critic"][0].module.joint_layers[0].weight
     assert moved.abs().max() > 1e-5
