@@ -2,8 +2,8 @@
 
 Preset runs are `python -m ddpg_trl.train +task=TASK seed=S resume=auto` in fixed run directories and reference
 runs keep a checkpoint, so a stopped benchmark continues where it stopped when run again, and a larger
-`--frames` trains the same runs further. Runs go in parallel, one torch thread each, to
-`benchmarks/runs/paper_preset/{preset,reference}/TASK_seedS`. Results accumulate per task in
+`--frames` trains the same runs further. `preset_joint` is the preset with `trainer.update_order=joint`. Runs go
+in parallel, one torch thread each, to `benchmarks/runs/paper_preset/{preset,preset_joint,reference}/TASK_seedS`. Results accumulate per task in
 `benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
 largest train-mode mean Q, the random policy's return, and the goals of each task.
 
@@ -34,11 +34,18 @@ Q_LIMIT = 110.0  # the goal's bound on the train-mode mean Q (rewards in [0, 1] 
 REFERENCE_FLAGS = ["--target-mode", "train", "--wd-form", "decoupled", "--ou-dt", "1.0"]
 
 
+# The preset as shipped, and with its update in one pass (the actor's gradient through the critic before the
+# critic's step: the order of the preset's runs before the sequential update became its default).
+PRESET_OVERRIDES = {"preset": [], "preset_joint": ["trainer.update_order=joint"]}
+IMPLS = [*PRESET_OVERRIDES, "reference"]
+
+
 def command(impl: str, task: str, seed: int, frames: int, run_dir: Path) -> list[str]:
-    if impl == "preset":
+    if impl in PRESET_OVERRIDES:
         return [sys.executable, "-m", "ddpg_trl.train", f"+task={task}", "experiment=paper", f"seed={seed}",
                 f"total_frames={frames}", f"eval_every={EVAL_EVERY}", "eval_episodes=5", "checkpoint_every=50000",
-                "logger=none", "progress=false", "threads=1", "resume=auto", f"hydra.run.dir={run_dir}"]
+                "logger=none", "progress=false", "threads=1", "resume=auto", f"hydra.run.dir={run_dir}",
+                *PRESET_OVERRIDES[impl]]
     return [sys.executable, str(HERE / "reference_ddpg.py"), "--task", task, "--seed", str(seed), "--frames",
             str(frames), "--eval-every", str(EVAL_EVERY), "--out", str(run_dir), *REFERENCE_FLAGS]
 
@@ -139,7 +146,7 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=["cartpole_swingup"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--frames", type=int, default=300_000)
-    parser.add_argument("--impls", nargs="+", default=["preset", "reference"], choices=["preset", "reference"])
+    parser.add_argument("--impls", nargs="+", default=["preset", "reference"], choices=IMPLS)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--collect", action="store_true", help="summarise the runs as they stand; train nothing")
     args = parser.parse_args()

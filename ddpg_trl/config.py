@@ -144,6 +144,10 @@ def validate(cfg) -> None:
     if statistics is not None:
         checks.append((statistics in ("batch", "running"),
                        f"loss.target_statistics must be one of batch, running, got {statistics!r}"))
+    order = OmegaConf.select(cfg, "trainer.update_order")
+    if order is not None:
+        checks.append((order in ("sequential", "joint"),
+                       f"trainer.update_order must be one of sequential, joint, got {order!r}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
         from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set

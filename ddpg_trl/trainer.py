@@ -30,6 +30,8 @@ log = logging.getLogger(__name__)
 # The signal a job system sends before preempting a job (submitit's default; SLURM's --signal=USR2@90).
 PREEMPT_SIGNAL = signal.SIGUSR2
 
+UPDATE_ORDERS = ("sequential", "joint")
+
 
 class TrainingInterrupted(RuntimeError):
     """SIGINT or SIGTERM arrived; the trainer finished its step and wrote a checkpoint."""
@@ -84,6 +86,9 @@ class DDPGTrainer:
             estimate (``train/q_mean`` or ``eval/q_mean``) leaves the discounted returns such rewards allow, a
             warning goes to the log and the progress bar, once (see :class:`~ddpg_trl.divergence.QRangeGuard`).
         q_range_tolerance: slack of that check, as a fraction of the range's width.
+        update_order: ``"sequential"``: the critic steps, then the actor's loss goes through the updated critic
+            (the paper's Algorithm 1, and Stable-Baselines3's order); ``"joint"``: both losses from one pass of
+            ``loss`` through the critic as it was before the update (TorchRL's DDPG example).
 
     Example:
         >>> trainer = build_trainer(cfg)  # see ddpg_trl.builder   # doctest: +SKIP
@@ -96,7 +101,10 @@ class DDPGTrainer:
                  eval_every: int, eval_episodes: int, checkpoint_every: int, utd_ratio: float = 1.0,
                  final_lr_scale: float = 1.0, log_every: int = 1000, progress: bool = True, gamma: float = 0.99,
                  video_every: int = 0, video_size: int = 128, device: str = "cpu",
-                 reward_range: list[float] | None = None, q_range_tolerance: float = 0.05) -> None:
+                 reward_range: list[float] | None = None, q_range_tolerance: float = 0.05,
+                 update_order: str = "sequential") -> None:
+        if update_order not in UPDATE_ORDERS:
+            raise ValueError(f"trainer.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {update_order!r}")
         self.collector, self.buffer = collector, buffer
         self.actor, self.critic, self.exploration = actor, critic, exploration
         self.loss, self.target_update = loss, target_update
@@ -106,7 +114,7 @@ class DDPGTrainer:
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.eval_every, self.eval_episodes = eval_every, eval_episodes
         self.checkpoint_every, self.utd_ratio, self.log_every = checkpoint_every, utd_ratio, log_every
-        self.final_lr_scale = final_lr_scale
+        self.final_lr_scale, self.update_order = final_lr_scale, update_order
         self.progress, self.gamma = progress, gamma
         self.video_every, self.video_size = video_every, video_size
         self.device = torch.device(device)
@@ -194,36 +202,58 @@ class DDPGTrainer:
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One gradient step of critic and actor on ``batch``, then a soft target update.
 
+        With ``update_order="sequential"`` the critic steps first and the actor's loss is then taken through
+        the critic just updated (the paper's Algorithm 1); with ``"joint"`` both losses come from one pass of
+        the loss module, the actor's through the critic as it was before this update.
+
         Raises:
-            NonFiniteError: if either loss is NaN or infinite (nothing is updated then).
+            NonFiniteError: if a loss is NaN or infinite (the network it belongs to is not updated).
         """
         with module_mode(True, self.actor, self.critic):
-            out = self.loss(batch)
-        values = {"loss/critic": out["loss_value"].item(), "loss/actor": out["loss_actor"].item()}
-        for name, value in values.items():
-            if not math.isfinite(value):
-                raise NonFiniteError(f"{name} is {value} at update {self.updates + 1} (frame {self.frames})")
-        # The actor loss sees the critic through detached parameters, so one backward pass gives each
-        # network only its own loss's gradient.
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        (out["loss_value"] + out["loss_actor"]).backward()
-        if self.final_lr_scale != 1.0:
-            self._anneal_learning_rates()
-        self.critic_optimizer.step()
-        self.actor_optimizer.step()
+            if self.update_order == "joint":
+                out = self.loss(batch)
+                values = {"loss/critic": self._finite("loss/critic", out["loss_value"]),
+                          "loss/actor": self._finite("loss/actor", out["loss_actor"])}
+                # The actor loss sees the critic through detached parameters, so one backward pass gives
+                # each network only its own loss's gradient.
+                self._step(out["loss_value"] + out["loss_actor"], self.critic_optimizer, self.actor_optimizer)
+                pred_value = out["pred_value"]
+            else:
+                loss_value, metadata = self.loss.loss_value(batch)
+                values = {"loss/critic": self._finite("loss/critic", loss_value)}
+                self._step(loss_value, self.critic_optimizer)
+                # The loss reads the critic through a detached view of its parameters: it sees the new ones.
+                loss_actor, _ = self.loss.loss_actor(batch)
+                values["loss/actor"] = self._finite("loss/actor", loss_actor)
+                self._step(loss_actor, self.actor_optimizer)
+                pred_value = metadata["pred_value"]
         if self.target_update is not None:  # None: no target networks (an ablation)
             self.target_update.step()
         self.updates += 1
-        return {**values, "train/q_mean": out["pred_value"].mean().item()}
+        return {**values, "train/q_mean": pred_value.mean().item()}
 
-    def _anneal_learning_rates(self) -> None:
+    def _finite(self, name: str, loss: torch.Tensor) -> float:
+        value = loss.item()
+        if not math.isfinite(value):
+            raise NonFiniteError(f"{name} is {value} at update {self.updates + 1} (frame {self.frames})")
+        return value
+
+    def _step(self, loss: torch.Tensor, *optimizers) -> None:
+        for optimizer in optimizers:
+            optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.final_lr_scale != 1.0:
+            self._anneal_learning_rates(optimizers)
+        for optimizer in optimizers:
+            optimizer.step()
+
+    def _anneal_learning_rates(self, optimizers) -> None:
         # A function of the frame count alone, so a resumed run continues the same schedule. The configured
         # rate is kept in each group's "initial_lr" (torch's own schedulers use that key too).
         span = max(self.total_frames - self.init_random_frames, 1)
         progress = min(max(self.frames - self.init_random_frames, 0) / span, 1.0)
         scale = 1.0 - (1.0 - self.final_lr_scale) * progress
-        for optimizer in (self.actor_optimizer, self.critic_optimizer):
+        for optimizer in optimizers:
             for group in optimizer.param_groups:
                 group["lr"] = group.setdefault("initial_lr", group["lr"]) * scale
 

@@ -76,6 +76,8 @@ CASES = [
      ["optim.critic.lr must be positive"]),
     ("unknown target statistics", "train", ["+task=pendulum", "loss.target_statistics=train"], None,
      ["loss.target_statistics must be one of batch, running, got 'train'"]),
+    ("unknown update order", "train", ["+task=pendulum", "trainer.update_order=actor_first"], None,
+     ["trainer.update_order must be one of sequential, joint, got 'actor_first'"]),
     ("learning-rate scale above one", "train", ["+task=pendulum", "optim.final_lr_scale=2"], None,
      ["optim.final_lr_scale must lie in [0, 1]"]),
     ("trainer's learning-rate scale below zero", "train", ["+task=pendulum", "trainer.final_lr_scale=-1"], None,

@@ -40,13 +40,18 @@ def _target_copy(params, network: nn.Module) -> nn.Module:
         return copy.deepcopy(network)
 
 
-@pytest.fixture(scope="module")
-def agents(tmp_path_factory):
+# The trainer's update orders and the reference's matching --actor-step: "sequential" takes the actor's
+# gradient through the critic after its step (the paper's Algorithm 1), "joint" through the critic before it.
+ORDERS = {"sequential": "after", "joint": "before"}
+
+
+@pytest.fixture(scope="module", params=list(ORDERS))
+def agents(request, tmp_path_factory):
     """The paper preset's trainer and a reference agent with the preset's open choices, same weights."""
     reference = _load("reference_ddpg")
     flags = _load("paper_preset").REFERENCE_FLAGS
-    trainer = build(tmp_path_factory.mktemp("preset"))
-    args = reference.parser().parse_args(["--out", "unused", *flags, "--actor-step", "before"])
+    trainer = build(tmp_path_factory.mktemp("preset"), f"trainer.update_order={request.param}")
+    args = reference.parser().parse_args(["--out", "unused", *flags, "--actor-step", ORDERS[request.param]])
     agent = reference.DDPG(reference.Env("cartpole_swingup", seed=0), args)
     _copy_into(trainer.actor, agent.actor)
     _copy_into(trainer.critic, agent.critic)

@@ -15,3 +15,4 @@ video_size: 128            # dm_control video frames are video_size x video_size
 device: ${device}           # networks and sampled batches
 reward_range: ${reward_range}  # the critic's mean Q is checked against reward_range / (1 - gamma); null: never
 q_range_tolerance: 0.05    # slack of that check, as a fraction of the range's width
+update_order: sequential  # critic step, then the actor's loss through the updated critic (paper); joint: one pass, both through the critic before its step
