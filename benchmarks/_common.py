@@ -14,7 +14,10 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def machine() -> dict:
+    """The machine and the software versions (``ddpg_trl.versions``) a result came from."""
     import torch
+
+    from ddpg_trl.versions import software_versions
 
     return {
         "platform": platform.platform(),
@@ -23,6 +26,7 @@ def machine() -> dict:
         "python": platform.python_version(),
         "torch": torch.__version__,
         "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        "versions": software_versions(),
     }
 
 

@@ -18,13 +18,14 @@ import re
 import sys
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml  # PyYAML comes with omegaconf; config.yaml is plain, resolved YAML
 
 from ddpg_trl.metrics import read_metrics
+from ddpg_trl.versions import PACKAGES, read_versions
 
 RESAMPLES = 10_000  # bootstrap resamples of the seeds, for the table and the curve bands
 LEVEL = 0.95
@@ -66,6 +67,8 @@ class Run:
         returns: ``eval/return_mean`` of those evaluations.
         calibration: the (Q estimates, observed discounted returns) of its last evaluation, or ``None``
             when the run has no ``q_calibration.jsonl``.
+        versions: the software it ran with, one dict per entry of its ``versions.json`` (empty when it has
+            none: a run from before versions were recorded).
     """
 
     path: Path
@@ -79,6 +82,7 @@ class Run:
     frames: list[int]
     returns: list[float]
     calibration: tuple[list[float], list[float]] | None
+    versions: list[dict] = field(default_factory=list)
 
     @property
     def setting(self) -> str:
@@ -144,7 +148,8 @@ def _load_run(run_dir: Path, name: str) -> Run:
                    seed=int(cfg.get("seed", 0)), gamma=float((cfg.get("loss") or {}).get("gamma", "nan")),
                    frames=[int(r["frames"]) for r in evals],
                    returns=[float(r["eval/return_mean"]) for r in evals],
-                   calibration=_last_calibration(run_dir / "q_calibration.jsonl"))
+                   calibration=_last_calibration(run_dir / "q_calibration.jsonl"),
+                   versions=[entry["versions"] for entry in read_versions(run_dir)])
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise ReportError(f"config.yaml or metrics.jsonl lacks a usable {err}") from err
 
@@ -504,6 +509,20 @@ def _section_runs(runs: list[Run], skipped: list[str]) -> str:
     return "\n\n".join(parts)
 
 
+def _section_software(runs: list[Run]) -> str:
+    """Each package's versions over the runs, with how many runs used each (a resumed run may count twice)."""
+    counts: dict[str, dict[str, int]] = {name: {} for name in PACKAGES}
+    for run in runs:
+        for name in PACKAGES:
+            for version in {str(v.get(name)) for v in run.versions} or {"not recorded"}:
+                counts[name][version] = counts[name].get(version, 0) + 1
+    rows = [[name, ", ".join(f"{v} ({n} runs)" if len(found) > 1 else v for v, n in sorted(found.items()))]
+            for name, found in counts.items()]
+    intro = ("The versions each run recorded in its `versions.json`; where runs differ, the number of runs "
+             "with each version follows it.")
+    return "\n\n".join(["## Software", intro, _table(["package", "version"], rows)])
+
+
 def _image(png: Path, report: Path, alt: str) -> str:
     return f"![{alt}]({png.relative_to(report.parent).as_posix()})"
 
@@ -545,6 +564,7 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
     ]
     if any(r.ablation != NO_ABLATION for r in runs):
         sections.append(_section_ablations(runs, rows, figures, report))
+    sections.append(_section_software(runs))
     sections.append(_section_runs(runs, skipped))
     report.parent.mkdir(parents=True, exist_ok=True)
     report.write_text("\n\n".join(sections) + "\n", encoding="utf-8")

@@ -27,6 +27,7 @@ from ddpg_trl.config import (
 from ddpg_trl.metrics import truncate_metrics
 from ddpg_trl.rendering import RenderBackendError, require_gl_backend
 from ddpg_trl.trainer import DDPGTrainer, NonFiniteError, TrainingInterrupted
+from ddpg_trl.versions import record_versions
 
 RESUME_OVERRIDABLE = ("total_frames", "progress", "threads")  # what may change when a run continues
 RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holding these holds a run
@@ -53,6 +54,7 @@ def _main(cfg: DictConfig) -> float:
         print(f"restarting {run_dir}: it stopped before its first checkpoint")
     run_dir.mkdir(parents=True, exist_ok=True)
     Path(run_dir, "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    record_versions(run_dir, 0)
     return _run(build_trainer(cfg), run_dir)
 
 
@@ -100,8 +102,9 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False, state: di
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     print(f"resuming {run_dir} at frame {frames} from {file.name}"
           + (f"; dropped {dropped} metric rows logged after it" if dropped else ""))
-    for note in notes:
-        print(f"note: {note}")
+    for note in [*notes, record_versions(run_dir, frames)]:
+        if note is not None:
+            print(f"note: {note}")
     return _run(trainer, run_dir)
 
 

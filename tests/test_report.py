@@ -164,3 +164,35 @@ def test_bootstrap_ci_brackets_the_mean_and_narrows_with_more_seeds():
     assert bootstrap_ci([3.5]) == (3.5, 3.5)
     with pytest.raises(ValueError):
         bootstrap_ci([])
+
+
+def test_each_run_records_its_software_and_the_report_prints_it(sweep, report):
+    """The versions a run ran with are in its directory and in the report's Software table."""
+    from importlib import metadata
+
+    path, _ = report
+    text = path.read_text()
+    for run_dir in sorted(p.parent for p in sweep.glob("*/metrics.jsonl")):
+        entries = json.loads((run_dir / "versions.json").read_text())
+        assert [e["frames"] for e in entries] == [0]
+        assert entries[0]["versions"]["torchrl"] == metadata.version("torchrl")
+    assert "## Software" in text
+    assert f"| torch | {metadata.version('torch')} |" in text
+    assert f"| mujoco | {metadata.version('mujoco')} |" in text
+
+
+def test_runs_with_other_versions_are_counted_apart(sweep, tmp_path):
+    """A run under another torch shows as such; a run that never recorded its versions says so."""
+    from importlib import metadata
+
+    root = tmp_path / "mixed"
+    for name in ("pendulum_seed0_0", "pendulum_seed1_1"):
+        shutil.copytree(sweep / name, root / name)
+    other = root / "pendulum_seed1_1" / "versions.json"
+    entries = json.loads(other.read_text())
+    entries[0]["versions"]["torch"] = "0.0.1"
+    other.write_text(json.dumps(entries))
+    (root / "pendulum_seed0_0" / "versions.json").unlink()
+    text = write_report(root).read_text()
+    assert "| torch | 0.0.1 (1 runs), not recorded (1 runs) |" in text
+    assert metadata.version("torch") not in text.split("## Software")[1].split("## Runs")[0]

@@ -18,7 +18,6 @@ import json
 import shlex
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -33,11 +32,11 @@ from torchrl.envs import EnvBase
 from ddpg_trl.baselines import RANDOM_RETURNS_FILE
 from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
 from ddpg_trl.config import available_tasks, check_task_argument, config_dir
+from ddpg_trl.versions import software_versions
 
 DEFAULT_EPISODES = 10
 MAX_STEPS = 100_000  # safety cap per episode, as in evaluation; episodes end at the env's time limit
 DEFAULT_OUT = Path(__file__).resolve().parent / RANDOM_RETURNS_FILE
-VERSIONED = ("torchrl", "dm_control", "mujoco", "gymnasium")  # what the measured returns depend on
 
 
 class UsageError(ValueError):
@@ -166,7 +165,7 @@ def measure_all(overrides: list[str], episodes: int, command: str, out: Path = D
         "date": datetime.date.today().isoformat(),
         "episodes": episodes,
         "seed": seed,
-        "versions": {name: metadata.version(name) for name in VERSIONED},
+        "versions": software_versions(),
         "tasks": tasks,
     }
     out.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")

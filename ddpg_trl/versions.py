@@ -1,0 +1,84 @@
+"""The software a result came from: the versions of Python and of the packages that change the numbers.
+
+Every run writes them to ``RUN_DIR/versions.json`` when it starts (and adds an entry when it resumes under
+different versions), the report prints them, and the benchmarks put them in their result files.
+``benchmarks/constraints.txt`` pins the versions of the committed results.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from importlib import metadata
+from pathlib import Path
+
+# What a run's numbers depend on (simulators and their bindings included); "python" is the interpreter.
+PACKAGES = ("python", "torch", "torchrl", "tensordict", "mujoco", "dm_control", "gymnasium", "numpy", "hydra-core")
+VERSIONS_FILE = "versions.json"
+
+
+def software_versions() -> dict[str, str | None]:
+    """The installed version of each of :data:`PACKAGES` (``None`` for one that is not installed).
+
+    Example:
+        >>> versions = software_versions()
+        >>> list(versions)[:3]
+        ['python', 'torch', 'torchrl']
+    """
+    versions: dict[str, str | None] = {}
+    for name in PACKAGES:
+        if name == "python":
+            versions[name] = platform.python_version()
+            continue
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def record_versions(run_dir: str | Path, frames: int) -> str | None:
+    """Add the current versions to ``run_dir/versions.json`` when they differ from the last ones there.
+
+    The file holds a list of ``{"frames": F, "versions": {...}}``, one entry per start, or per resume under
+    other versions, from frame ``F`` on.
+
+    Args:
+        run_dir: the run directory.
+        frames: the frame count the run starts or continues from.
+
+    Returns:
+        A note naming the packages that changed since the last entry, or ``None`` (first entry, or none changed).
+
+    Example:
+        >>> record_versions("runs/cartpole_swingup/2026-12-16_10-00-00", 0)  # doctest: +SKIP
+    """
+    path = Path(run_dir) / VERSIONS_FILE
+    entries = read_versions(run_dir)
+    current = software_versions()
+    if entries and entries[-1]["versions"] == current:
+        return None
+    path.write_text(json.dumps([*entries, {"frames": frames, "versions": current}], indent=2) + "\n")
+    if not entries:
+        return None
+    before = entries[-1]["versions"]
+    changed = [f"{name} {before.get(name)} -> {version}" for name, version in current.items()
+               if before.get(name) != version]
+    return f"this run continues under other software versions than it ran with: {', '.join(changed)}"
+
+
+def read_versions(run_dir: str | Path) -> list[dict]:
+    """The entries of ``run_dir/versions.json`` (empty when the run has none or it is unreadable).
+
+    Example:
+        >>> read_versions("runs/cartpole_swingup/2026-12-16_10-00-00")[0]["versions"]["torch"]  # doctest: +SKIP
+        '2.14.1'
+    """
+    path = Path(run_dir) / VERSIONS_FILE
+    try:
+        entries = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    ok = isinstance(entries, list) and all(isinstance(e, dict) and isinstance(e.get("versions"), dict)
+                                           for e in entries)
+    return entries if ok else []
