@@ -74,6 +74,8 @@ class TrainConfig:
     trainer: Any = field(default_factory=dict)
     logger: Any = None
     pixels: TaskPixels = field(default_factory=TaskPixels)
+    planner: Any = None  # set only by python -m ddpg_trl.baselines.planner (conf/planner/NAME.yaml)
+    task_planner: Any = field(default_factory=dict)  # a task's planner settings: {ilqg: {...}, mppi: {...}}
 
 
 ConfigStore.instance().store(name="base_train", node=TrainConfig)

@@ -1,0 +1,116 @@
+"""What the planners minimise on each task: the task's reward, or a smooth surrogate of it, as a cost.
+
+A cost is evaluated on batches: ``running(X [..., nx], U [..., nu]) -> [...]`` for each control step and
+``final(X [..., nx]) -> [...]`` at the horizon's end, with ``x = [qpos, qvel, act]``. Where a task's reward
+is smooth the cost is exactly its negative; where it is a tolerance with no margin (a flat 1 inside a region,
+0 outside, which gives a planner no gradient and a sampler no signal until it is reached), the cost is a smooth
+surrogate with the same optimum. Each task's choice is in :data:`COSTS` and in ``docs/baselines.md``.
+
+Costs are built for one episode from the environment's physics (``make_cost(task, physics)``), because some
+tasks draw their goal at reset (reacher's target).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import mujoco
+import numpy as np
+from dm_control.utils import rewards
+
+
+class CartpoleCost:
+    """Minus dm_control's smooth cartpole reward (swingup and balance): upright, centred, small control and
+    small angular velocity, multiplied; exact, no surrogate."""
+
+    def __init__(self, physics) -> None:
+        del physics  # the reward depends on the state and control only
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        cart, angle, angular_velocity = X[..., 0], X[..., 1], X[..., 3]
+        upright = (np.cos(angle) + 1) / 2
+        centred = (1 + rewards.tolerance(cart, margin=2)) / 2
+        small_control = (4 + rewards.tolerance(U[..., 0], margin=1, value_at_margin=0, sigmoid="quadratic")) / 5
+        small_velocity = (1 + rewards.tolerance(angular_velocity, margin=5)) / 2
+        return -(upright * centred * small_control * small_velocity)
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return self.running(X, np.zeros(X.shape[:-1] + (1,)))
+
+
+class PendulumCost:
+    """Surrogate of pendulum swingup's reward (1 within 30 degrees of upright, else 0): ``1 - cos(angle)``,
+    smallest upright, plus a small angular-velocity term so the pendulum is caught rather than swung through."""
+
+    velocity_weight = 0.01
+
+    def __init__(self, physics) -> None:
+        del physics
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        del U  # the task does not penalise torque
+        upright_distance = 1 - np.cos(X[..., 0])
+        return upright_distance + self.velocity_weight * upright_distance * X[..., 1] ** 2
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return self.running(X, None)
+
+
+class ReacherCost:
+    """Surrogate of reacher's reward (1 while the fingertip touches the target, else 0): the fingertip's
+    distance to the target (smoothed at zero), with the target of this episode."""
+
+    def __init__(self, physics) -> None:
+        self.model = copy.copy(physics.model.ptr)
+        self.data = mujoco.MjData(self.model)
+        self.target = physics.named.data.geom_xpos["target", :2].copy()
+        self.finger = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "finger")
+
+    def _fingertip(self, qpos: np.ndarray) -> np.ndarray:
+        flat = qpos.reshape(-1, qpos.shape[-1])
+        out = np.empty((len(flat), 2))
+        for i, q in enumerate(flat):  # forward kinematics only: cheap for a two-link arm
+            self.data.qpos[:] = q
+            mujoco.mj_kinematics(self.model, self.data)
+            out[i] = self.data.geom_xpos[self.finger, :2]
+        return out.reshape(qpos.shape[:-1] + (2,))
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        del U
+        offset = self._fingertip(X[..., :self.model.nq]) - self.target
+        return np.sqrt((offset ** 2).sum(-1) + 1e-4)
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return self.running(X, None)
+
+
+# task_name -> cost class; a task not listed has no planner yet.
+COSTS = {
+    "cartpole_swingup": CartpoleCost,
+    "cartpole_balance": CartpoleCost,
+    "pendulum_swingup": PendulumCost,
+    "reacher_easy": ReacherCost,
+    "reacher_hard": ReacherCost,
+}
+
+
+def make_cost(task: str, physics):
+    """The cost of ``task`` for the episode ``physics`` is in (read, not changed).
+
+    Args:
+        task: a ``task_name`` (``+task=NAME``).
+        physics: the dm_control ``Physics`` of the environment, after its reset.
+
+    Raises:
+        KeyError: naming the tasks that have a cost, when ``task`` has none.
+
+    Example:
+        >>> from dm_control import suite
+        >>> env = suite.load("cartpole", "swingup"); _ = env.reset()
+        >>> cost = make_cost("cartpole_swingup", env.physics)
+        >>> float(cost.running(np.zeros(4), np.zeros(1)))  # upright, centred, still: reward 1
+        -1.0
+    """
+    if task not in COSTS:
+        raise KeyError(f"no planner cost for task {task!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+    return COSTS[task](physics)

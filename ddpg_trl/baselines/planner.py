@@ -1,0 +1,248 @@
+"""The planning baseline (normalised score 1): ``python -m ddpg_trl.baselines.planner +task=NAME [episodes=N]``.
+
+A receding-horizon controller on the task's own dm_control physics: at every step it reads the simulator's
+state, optimises a horizon of controls against the task's cost (:mod:`ddpg_trl.baselines.costs`), executes
+the first and repeats. Two optimisers share the interface (``planner=ilqg``, the default, or
+``planner=mppi``); their settings are ``conf/planner/NAME.yaml``, a task file's ``task_planner.NAME`` overrides
+them, and the command line overrides both (``planner.horizon=80``). Episodes are the test episodes of training:
+the environment comes from the same factory with the evaluation seed (``seed + EVAL_SEED_OFFSET``), and
+returns are the environment's own rewards. The last line printed is one JSON object:
+``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings", "returns"}``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+import time
+
+import mujoco
+import numpy as np
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from torchrl.envs.utils import step_mdp
+
+from ddpg_trl.baselines.costs import COSTS, make_cost
+from ddpg_trl.baselines.dynamics import MujocoDynamics
+from ddpg_trl.baselines.ilqg import ilqg
+from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
+from ddpg_trl.config import check_task_argument, config_dir
+
+DEFAULT_EPISODES = 10
+DEFAULT_PLANNER = "ilqg"
+
+
+class ILQGPlanner:
+    """Receding-horizon iLQG: a few iterations per step, warm-started from the last step's plan.
+
+    Args:
+        horizon: control steps planned ahead.
+        iterations: iLQG backward passes per executed step (the first step of an episode gets
+            ``first_iterations``).
+        first_iterations: backward passes for the plan of an episode's first step, made from zero controls.
+        regularization: iLQG's initial Levenberg-Marquardt term.
+
+    Example:
+        >>> planner = ILQGPlanner(horizon=50, iterations=3)
+        >>> planner.reset(env.physics, cost, n_substeps=1)   # doctest: +SKIP
+        >>> action = planner.act(env.physics)                # doctest: +SKIP
+    """
+
+    name = "ilqg"
+
+    def __init__(self, horizon: int = 50, iterations: int = 3, first_iterations: int = 30,
+                 regularization: float = 0.0) -> None:
+        self.horizon, self.iterations, self.first_iterations = horizon, iterations, first_iterations
+        self.regularization = regularization
+
+    def reset(self, physics, cost, n_substeps: int) -> None:
+        """Start an episode: copy the model (the planner's own), take this episode's cost."""
+        self.dynamics = MujocoDynamics(copy.copy(physics.model.ptr), n_substeps)
+        self.cost, self.controls, self.fresh = cost, np.zeros((self.horizon, self.dynamics.nu)), True
+
+    def act(self, physics) -> np.ndarray:
+        """The control to execute now, from the simulator's current state (read only)."""
+        x = self.dynamics.state_of(physics.data.ptr)
+        iterations = self.first_iterations if self.fresh else self.iterations
+        result = ilqg(self.dynamics, self.cost, x, self.controls, iterations=iterations,
+                      regularization=self.regularization)
+        self.fresh = False
+        self.controls = np.concatenate([result.controls[1:], result.controls[-1:]])  # warm start
+        return result.controls[0]
+
+
+class MPPIPlanner:
+    """Model-predictive path integral control over batched MuJoCo rollouts (``mujoco.rollout``).
+
+    Args:
+        horizon: control steps planned ahead.
+        samples: noisy control sequences rolled out per iteration.
+        noise_std: standard deviation of the control noise, as a fraction of each control's half range.
+        temperature: the softmax temperature, as a fraction of the sampled costs' spread (max - min).
+        iterations: sampling rounds per executed step.
+        seed: seed of the planner's own noise.
+
+    Example:
+        >>> planner = MPPIPlanner(horizon=50, samples=256)
+        >>> planner.reset(env.physics, cost, n_substeps=1)   # doctest: +SKIP
+        >>> action = planner.act(env.physics)                # doctest: +SKIP
+    """
+
+    name = "mppi"
+
+    def __init__(self, horizon: int = 50, samples: int = 256, noise_std: float = 0.5, temperature: float = 0.1,
+                 iterations: int = 1, seed: int = 0) -> None:
+        self.horizon, self.samples, self.noise_std = horizon, samples, noise_std
+        self.temperature, self.iterations = temperature, iterations
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, physics, cost, n_substeps: int) -> None:
+        """Start an episode: copy the model (the planner's own), take this episode's cost."""
+        self.model = copy.copy(physics.model.ptr)
+        self.data = mujoco.MjData(self.model)
+        self.n_substeps, self.cost = n_substeps, cost
+        self.dynamics = MujocoDynamics(self.model, n_substeps)  # for the state layout and control range
+        low, high = self.dynamics.control_low, self.dynamics.control_high
+        self.centre, self.half = (high + low) / 2, (high - low) / 2
+        self.controls = np.tile(self.centre, (self.horizon, 1))
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+    def act(self, physics) -> np.ndarray:
+        """The control to execute now, from the simulator's current state (read only)."""
+        from mujoco import rollout
+
+        state = np.empty(mujoco.mj_stateSize(self.model, self.spec))
+        mujoco.mj_getState(physics.model.ptr, physics.data.ptr, state, self.spec)
+        x0 = self.dynamics.state_of(physics.data.ptr)
+        nx = self.dynamics.nx
+        for _ in range(self.iterations):
+            noise = self.rng.standard_normal((self.samples, self.horizon, len(self.centre))) * self.noise_std
+            candidates = np.clip(self.controls + noise * self.half, self.dynamics.control_low,
+                                 self.dynamics.control_high)
+            candidates[0] = self.controls  # the current plan is always among the candidates
+            per_substep = np.repeat(candidates, self.n_substeps, axis=1)
+            states, _ = rollout.rollout(self.model, self.data, state[None], per_substep)
+            # The state after each control step; the layout is [time, qpos, qvel, act, ...].
+            after = states[:, self.n_substeps - 1::self.n_substeps, 1:1 + nx]
+            before = np.concatenate([np.broadcast_to(x0, (self.samples, 1, nx)), after[:, :-1]], axis=1)
+            costs = self.cost.running(before, candidates).sum(1) + self.cost.final(after[:, -1])
+            spread = max(costs.max() - costs.min(), 1e-12)
+            weights = np.exp(-(costs - costs.min()) / (self.temperature * spread))
+            self.controls = np.einsum("k,khu->hu", weights / weights.sum(), candidates)
+        action = self.controls[0].copy()
+        self.controls = np.concatenate([self.controls[1:], self.controls[-1:]])  # warm start
+        return action
+
+
+def dm_control_env(env):
+    """The dm_control environment inside one of the project's TorchRL dm_control envs."""
+    base = getattr(env, "base_env", env)
+    inner = getattr(base, "_env", None)
+    if inner is None or not hasattr(inner, "physics"):
+        raise TypeError(f"{type(base).__name__} is not a dm_control environment: the planner needs MuJoCo physics")
+    return inner
+
+
+@torch.no_grad()
+def planner_returns(env, planner, task: str, episodes: int) -> tuple[list[float], float]:
+    """Play ``episodes`` test episodes of ``env`` with ``planner``.
+
+    Args:
+        env: one of the project's dm_control TorchRL envs (``ddpg_trl.envs.make_dmcontrol_env``).
+        planner: an :class:`ILQGPlanner` or :class:`MPPIPlanner` (``reset`` and ``act``).
+        task: the ``task_name``, which picks the cost.
+        episodes: number of episodes.
+
+    Returns:
+        The undiscounted episode returns and the mean wall time of an episode in seconds.
+    """
+    inner = dm_control_env(env)
+    frame_skip = int(getattr(env.base_env, "frame_skip", 1))
+    n_substeps = inner._n_sub_steps * frame_skip  # MuJoCo steps per agent action
+    returns, start = [], time.perf_counter()
+    for _ in range(episodes):
+        td = env.reset()
+        planner.reset(inner.physics, make_cost(task, inner.physics), n_substeps)
+        total = 0.0
+        while True:
+            action = planner.act(inner.physics)
+            td["action"] = torch.as_tensor(action, dtype=env.action_spec.dtype)
+            td = env.step(td)
+            total += td["next", "reward"].item()
+            if td["next", "done"].item():
+                break
+            td = step_mdp(td)
+        returns.append(total)
+    return returns, (time.perf_counter() - start) / episodes
+
+
+def _parse(argv: list[str]) -> tuple[int, list[str]]:
+    episodes, overrides, chosen = DEFAULT_EPISODES, [], False
+    for arg in argv:
+        if arg.startswith("episodes="):
+            value = arg.split("=", 1)[1]
+            if not value.isdigit() or int(value) < 1:
+                raise ValueError(f"episodes must be a positive integer, got {value!r}")
+            episodes = int(value)
+        else:
+            chosen |= arg.lstrip("+").startswith("planner=")
+            overrides.append(arg if not arg.startswith("planner=") else "+" + arg)
+    return episodes, overrides if chosen else [*overrides, f"+planner={DEFAULT_PLANNER}"]
+
+
+def planner_settings(cfg, overrides: list[str]) -> dict:
+    """``conf/planner/NAME.yaml``, then the task file's ``task_planner.NAME``, then the command line's
+    ``planner.KEY=...`` overrides, in rising precedence."""
+    settings = OmegaConf.to_container(cfg.planner, resolve=True)
+    name = settings["_target_"].rsplit(".", 1)[-1]
+    name = {"ILQGPlanner": "ilqg", "MPPIPlanner": "mppi"}.get(name, name)
+    task = cfg.get("task_planner")
+    from_task = (OmegaConf.to_container(task, resolve=True) if task else {}).get(name) or {}
+    given = {o.split("=", 1)[0].split(".", 1)[1] for o in overrides if o.lstrip("+").startswith("planner.")}
+    settings.update({k: v for k, v in from_task.items() if k not in given})
+    return settings
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: ``python -m ddpg_trl.baselines.planner``."""
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return
+    try:
+        episodes, overrides = _parse(argv)
+        check_task_argument(overrides)
+        with initialize_config_dir(str(config_dir()), version_base=None):
+            cfg = compose("config", overrides)
+        settings = planner_settings(cfg, overrides)
+        planner = instantiate(OmegaConf.create(settings))
+        if cfg.task_name not in COSTS:
+            raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: "
+                             f"{', '.join(sorted(COSTS))}")
+    except (ValueError, HydraException, OmegaConfBaseException) as err:
+        sys.exit(f"error: {' '.join(str(err).split())}")
+    torch.set_num_threads(cfg.threads)
+    seed_everything(cfg.seed)
+    env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)
+    try:
+        returns, seconds = planner_returns(env, planner, cfg.task_name, episodes)
+    except TypeError as err:  # not a dm_control environment
+        sys.exit(f"error: {err}")
+    finally:
+        env.close()
+    result = {"task": cfg.task_name, "planner": planner.name, "return_mean": float(np.mean(returns)),
+              "return_std": float(np.std(returns)), "episodes": episodes, "seconds_per_episode": round(seconds, 2),
+              "settings": {k: v for k, v in settings.items() if k != "_target_"}, "returns": returns,
+              "seed": int(cfg.seed)}
+    print(f"{cfg.task_name}: {planner.name} return over {episodes} episodes: {result['return_mean']:.1f} "
+          f"+- {result['return_std']:.1f} ({seconds:.1f} s per episode)")
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,177 @@
+"""The planning baseline's parts: MuJoCo derivatives over a control step, iLQG against closed-form LQR."""
+
+from __future__ import annotations
+
+import copy
+
+# ddpg_trl first: it loads tensordict (and triton) before Mesa's GL libraries, which dm_control loads.
+from ddpg_trl.baselines.dynamics import MujocoDynamics  # isort: skip
+from ddpg_trl.baselines.ilqg import ilqg  # isort: skip
+
+import mujoco
+import numpy as np
+import pytest
+from dm_control import suite
+
+# A 2-D point mass on two slide joints, no gravity, semi-implicit Euler: exactly linear,
+# q' = q + h v + h^2 u / m, v' = v + h u / m.
+POINT_MASS = """
+<mujoco>
+  <option timestep="0.1" gravity="0 0 0" integrator="Euler"/>
+  <worldbody>
+    <body>
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <geom type="sphere" size="0.1" mass="2"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="x"/>
+    <motor joint="y"/>
+  </actuator>
+</mujoco>
+"""
+
+
+class Quadratic:
+    """``x'Qx/2 + u'Ru/2`` per step and ``x'Q_f x/2`` at the end, batched."""
+
+    def __init__(self, Q, R, Qf):
+        self.Q, self.R, self.Qf = Q, R, Qf
+
+    def running(self, X, U):
+        return 0.5 * (np.einsum("...i,ij,...j->...", X, self.Q, X) + np.einsum("...i,ij,...j->...", U, self.R, U))
+
+    def final(self, X):
+        return 0.5 * np.einsum("...i,ij,...j->...", X, self.Qf, X)
+
+
+def lqr_gains(A, B, Q, R, Qf, T):
+    """Finite-horizon discrete LQR: u_t = K_t x_t from the Riccati recursion."""
+    P, gains = Qf, []
+    for _ in range(T):
+        K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        P = Q + A.T @ P @ A + A.T @ P @ B @ K
+        gains.append(K)
+    return gains[::-1]
+
+
+def test_ilqg_on_a_linear_system_is_the_lqr_solution():
+    h, m, T = 0.1, 2.0, 30
+    dynamics = MujocoDynamics(mujoco.MjModel.from_xml_string(POINT_MASS))
+    A = np.block([[np.eye(2), h * np.eye(2)], [np.zeros((2, 2)), np.eye(2)]])
+    B = np.vstack([h * h / m * np.eye(2), h / m * np.eye(2)])
+    x0 = np.array([1.0, -0.5, 0.3, 0.2])
+    _, A_fd, B_fd = dynamics.linearize(x0, np.zeros(2))
+    assert np.allclose(A_fd, A, atol=1e-6) and np.allclose(B_fd, B, atol=1e-6)
+
+    Q, R, Qf = np.diag([1.0, 2.0, 0.1, 0.1]), 0.01 * np.eye(2), 50 * np.eye(4)
+    result = ilqg(dynamics, Quadratic(Q, R, Qf), x0, np.zeros((T, 2)), iterations=5)
+    gains = lqr_gains(A, B, Q, R, Qf, T)
+    x, expected = x0, []
+    for K in gains:
+        expected.append(K @ x)
+        x = A @ x + B @ expected[-1]
+    assert np.allclose(result.controls, np.array(expected), atol=1e-4)
+    for t in (0, T // 2, T - 1):
+        assert np.allclose(result.gains[t], gains[t], atol=1e-3)
+    assert result.iterations <= 3  # one Newton step solves a linear-quadratic problem; one more confirms it
+
+
+@pytest.mark.parametrize("domain, task, x", [
+    ("pendulum", "swingup", [2.5, -1.0]),
+    ("reacher", "easy", [0.3, -1.2, 2.0, 0.5]),
+])
+def test_the_control_step_derivatives_match_finite_differences_of_mj_step(domain, task, x):
+    """mjd_transitionFD chained over a control step of two MuJoCo steps, on nonlinear dm_control physics."""
+    env = suite.load(domain, task, task_kwargs={"random": 0})
+    model = copy.copy(env.physics.model.ptr)  # MjModel copies are deep
+    dynamics = MujocoDynamics(model, n_substeps=2)
+    x, u = np.array(x), np.full(dynamics.nu, 0.3)
+    x_next, A, B = dynamics.linearize(x, u)
+    assert np.allclose(x_next, dynamics.step(x, u))
+    data = mujoco.MjData(model)  # plain mj_step, two of them, from the perturbed states
+
+    def two_steps(x, u):
+        data.qpos[:], data.qvel[:], data.ctrl[:] = x[:model.nq], x[model.nq:], u
+        mujoco.mj_step(model, data)
+        mujoco.mj_step(model, data)
+        return np.concatenate([data.qpos, data.qvel])
+
+    eps = 1e-6
+    A_fd = np.stack([(two_steps(x + eps * e, u) - two_steps(x - eps * e, u)) / (2 * eps) for e in np.eye(len(x))], 1)
+    B_fd = np.stack([(two_steps(x, u + eps * e) - two_steps(x, u - eps * e)) / (2 * eps)
+                     for e in np.eye(dynamics.nu)], 1)
+    assert np.allclose(A, A_fd, atol=1e-4) and np.allclose(B, B_fd, atol=1e-5)
+    # Not the identity: the comparison is between real, state-dependent Jacobians.
+    assert np.abs(A - np.eye(len(x))).max() > 1e-2
+
+
+def test_a_model_with_quaternions_is_refused():
+    free = "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    with pytest.raises(ValueError, match="nq=7 != nv=6"):
+        MujocoDynamics(mujoco.MjModel.from_xml_string(free))
+
+
+def _full_state(physics):
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(physics.model.ptr, spec))
+    mujoco.mj_getState(physics.model.ptr, physics.data.ptr, state, spec)
+    return state
+
+
+@pytest.mark.parametrize("name", ["ilqg", "mppi"])
+def test_planning_leaves_the_evaluated_environment_untouched(name):
+    """Only the executed action moves the simulator: planning reads its state and changes nothing."""
+    from ddpg_trl.baselines.costs import make_cost
+    from ddpg_trl.baselines.planner import ILQGPlanner, MPPIPlanner
+
+    env = suite.load("reacher", "easy", task_kwargs={"random": 3})
+    env.reset()
+    planner = ILQGPlanner(horizon=10, first_iterations=3) if name == "ilqg" else MPPIPlanner(horizon=10, samples=16)
+    planner.reset(env.physics, make_cost("reacher_easy", env.physics), n_substeps=env._n_sub_steps)
+    twin = suite.load("reacher", "easy", task_kwargs={"random": 3})
+    twin.reset()
+    target = env.physics.model.geom_pos.copy()
+    for _ in range(3):
+        before = _full_state(env.physics)
+        action = planner.act(env.physics)
+        assert np.array_equal(_full_state(env.physics), before)
+        assert np.array_equal(env.physics.model.geom_pos, target)
+        reward, twin_reward = env.step(action).reward, twin.step(action).reward
+        assert reward == twin_reward and np.array_equal(_full_state(env.physics), _full_state(twin.physics))
+
+
+@pytest.mark.parametrize("name", ["ilqg", "mppi"])
+def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_path, name):
+    """100 steps of cartpole_balance from the test episodes' start: the random policy loses the pole."""
+    import json
+
+    from ddpg_trl.baselines import random_returns
+    from tests.conftest import run_module
+
+    settings = {"ilqg": ["planner.horizon=20", "planner.first_iterations=10", "planner.iterations=2"],
+                "mppi": ["planner.horizon=20", "planner.samples=64"]}[name]
+    proc = run_module("ddpg_trl.baselines.planner", "+task=cartpole_balance", "env.max_episode_steps=100",
+                      "episodes=1", f"planner={name}", *settings, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["planner"] == name and result["episodes"] == 1 and result["settings"]["horizon"] == 20
+    # Upright, centred and still earns nearly 1 per step; the random policy earns a fraction of that.
+    random_per_step = random_returns()["cartpole_balance"] / 1000
+    assert result["return_mean"] > 90 and result["return_mean"] > 2 * 100 * random_per_step
+
+
+@pytest.mark.parametrize("args, message", [
+    (["+task=cheetah_run"], "no planner cost for task 'cheetah_run' yet"),
+    (["+task=cartpole_swingup", "episodes=0"], "episodes must be a positive integer, got '0'"),
+    (["+task=cartpole_swingup", "planner=lqr"], "planner"),
+    (["+task=no_such_task"], "no_such_task"),
+])
+def test_bad_planner_input_gets_one_error_line(tmp_path, args, message):
+    from tests.conftest import run_module
+
+    proc = run_module("ddpg_trl.baselines.planner", *args, cwd=tmp_path)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], proc.stderr[-2000:]
