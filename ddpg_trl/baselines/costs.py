@@ -21,7 +21,12 @@ from dm_control.utils import rewards
 
 class CartpoleCost:
     """Minus dm_control's smooth cartpole reward (swingup and balance): upright, centred, small control and
-    small angular velocity, multiplied; exact, no surrogate."""
+    small angular velocity, multiplied; exact, no surrogate. At the horizon's end a terminal cost stands for
+    the steps beyond it: ``terminal_weight`` steps of the same cost, and the cart's position and speed squared,
+    so a plan does not end with the cart drifting or racing towards the end of its rail (where the pole is
+    knocked over); the reward's own centring term is too flat for a short horizon to see."""
+
+    terminal_weight, cart_weight, cart_speed_weight = 20.0, 1.0, 0.5
 
     def __init__(self, physics) -> None:
         del physics  # the reward depends on the state and control only
@@ -35,7 +40,9 @@ class CartpoleCost:
         return -(upright * centred * small_control * small_velocity)
 
     def final(self, X: np.ndarray) -> np.ndarray:
-        return self.running(X, np.zeros(X.shape[:-1] + (1,)))
+        still = self.running(X, np.zeros(X.shape[:-1] + (1,)))
+        return (self.terminal_weight * still + self.cart_weight * X[..., 0] ** 2
+                + self.cart_speed_weight * X[..., 2] ** 2)
 
 
 class PendulumCost:

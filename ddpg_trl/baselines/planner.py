@@ -2,9 +2,10 @@
 
 A receding-horizon controller on the task's own dm_control physics: at every step it reads the simulator's
 state, optimises a horizon of controls against the task's cost (:mod:`ddpg_trl.baselines.costs`), executes
-the first and repeats. Two optimisers share the interface (``planner=ilqg``, the default, or
-``planner=mppi``); their settings are ``conf/planner/NAME.yaml``, a task file's ``task_planner.NAME`` overrides
-them, and the command line overrides both (``planner.horizon=80``). Episodes are the test episodes of training:
+the first and repeats. Two optimisers share the interface, ``planner=ilqg`` and ``planner=mppi``; without one
+on the command line a task file's ``task_planner.default`` picks (else ilqg). Their settings are
+``conf/planner/NAME.yaml``, a task file's ``task_planner.NAME`` overrides them, and the command line overrides
+both (``planner.horizon=80``). Episodes are the test episodes of training:
 the environment comes from the same factory with the evaluation seed (``seed + EVAL_SEED_OFFSET``), and
 returns are the environment's own rewards. The last line printed is one JSON object:
 ``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings", "returns"}``.
@@ -83,7 +84,7 @@ class MPPIPlanner:
         horizon: control steps planned ahead.
         samples: noisy control sequences rolled out per iteration.
         noise_std: standard deviation of the control noise, as a fraction of each control's half range.
-        temperature: the softmax temperature, as a fraction of the sampled costs' spread (max - min).
+        temperature: the softmax temperature, as a fraction of the sampled costs' spread (median - min).
         iterations: sampling rounds per executed step.
         seed: seed of the planner's own noise.
 
@@ -95,7 +96,7 @@ class MPPIPlanner:
 
     name = "mppi"
 
-    def __init__(self, horizon: int = 50, samples: int = 256, noise_std: float = 0.5, temperature: float = 0.1,
+    def __init__(self, horizon: int = 80, samples: int = 256, noise_std: float = 0.3, temperature: float = 0.1,
                  iterations: int = 1, seed: int = 0) -> None:
         self.horizon, self.samples, self.noise_std = horizon, samples, noise_std
         self.temperature, self.iterations = temperature, iterations
@@ -131,7 +132,9 @@ class MPPIPlanner:
             after = states[:, self.n_substeps - 1::self.n_substeps, 1:1 + nx]
             before = np.concatenate([np.broadcast_to(x0, (self.samples, 1, nx)), after[:, :-1]], axis=1)
             costs = self.cost.running(before, candidates).sum(1) + self.cost.final(after[:, -1])
-            spread = max(costs.max() - costs.min(), 1e-12)
+            # The temperature scales with the costs' spread among the better half, so one catastrophic
+            # sample (a fallen pole) does not flatten the weights of all the others.
+            spread = max(np.median(costs) - costs.min(), 1e-12)
             weights = np.exp(-(costs - costs.min()) / (self.temperature * spread))
             self.controls = np.einsum("k,khu->hu", weights / weights.sum(), candidates)
         action = self.controls[0].copy()
@@ -181,7 +184,8 @@ def planner_returns(env, planner, task: str, episodes: int) -> tuple[list[float]
     return returns, (time.perf_counter() - start) / episodes
 
 
-def _parse(argv: list[str]) -> tuple[int, list[str]]:
+def _parse(argv: list[str]) -> tuple[int, list[str], bool]:
+    """``(episodes, Hydra overrides, whether the command line chose the planner)``."""
     episodes, overrides, chosen = DEFAULT_EPISODES, [], False
     for arg in argv:
         if arg.startswith("episodes="):
@@ -192,7 +196,18 @@ def _parse(argv: list[str]) -> tuple[int, list[str]]:
         else:
             chosen |= arg.lstrip("+").startswith("planner=")
             overrides.append(arg if not arg.startswith("planner=") else "+" + arg)
-    return episodes, overrides if chosen else [*overrides, f"+planner={DEFAULT_PLANNER}"]
+    return episodes, overrides, chosen
+
+
+def _compose(overrides: list[str], chosen: bool):
+    """The training config plus a planner: the command line's, else the task file's ``task_planner.default``,
+    else :data:`DEFAULT_PLANNER`."""
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        if chosen:
+            return compose("config", overrides)
+        task_only = [o for o in overrides if not o.lstrip("+").startswith("planner.")]
+        default = OmegaConf.select(compose("config", task_only), "task_planner.default", default=DEFAULT_PLANNER)
+        return compose("config", [*overrides, f"+planner={default}"])
 
 
 def planner_settings(cfg, overrides: list[str]) -> dict:
@@ -215,10 +230,9 @@ def main(argv: list[str] | None = None) -> None:
         print(__doc__)
         return
     try:
-        episodes, overrides = _parse(argv)
+        episodes, overrides, chosen = _parse(argv)
         check_task_argument(overrides)
-        with initialize_config_dir(str(config_dir()), version_base=None):
-            cfg = compose("config", overrides)
+        cfg = _compose(overrides, chosen)
         settings = planner_settings(cfg, overrides)
         planner = instantiate(OmegaConf.create(settings))
         if cfg.task_name not in COSTS:
