@@ -8,19 +8,45 @@ A normalised score puts the random policy at 0 and a reference planner at 1::
 
     score = (return - random) / (planner - random)
 
-No planner returns exist yet, so :func:`normalised_score` returns ``None`` unless one is passed, and
-reports show raw returns with :func:`random_margin` (``return - random``).
+The planner (``python -m ddpg_trl.baselines.planner``) has no shipped returns yet, so :func:`normalised_score`
+returns ``None`` unless one is passed, and reports show raw returns with :func:`random_margin`
+(``return - random``).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 from functools import lru_cache
 from importlib import resources
 from typing import Any
 
 RANDOM_RETURNS_FILE = "random_returns.json"  # next to this module, shipped as package data
+
+
+def command_arguments(argv: list[str] | None, doc: str) -> list[str] | None:
+    """A baseline command's arguments (``sys.argv[1:]`` when ``argv`` is None), or ``None`` after printing
+    ``doc`` for ``-h``/``--help``.
+
+    Example:
+        >>> command_arguments(["+task=pendulum"], "usage")
+        ['+task=pendulum']
+    """
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv):
+        print(doc)
+        return None
+    return argv
+
+
+def one_line_error(err: Exception) -> str:
+    """Hydra's and OmegaConf's messages span lines and keep the reason in ``__cause__``: one line of both."""
+    text = str(err).split("Config search path")[0]  # Hydra's search-path dump says nothing about the input
+    parts = [" ".join(line.split()).rstrip(".") for line in text.splitlines() if line.strip()]
+    if err.__cause__ is not None and str(err.__cause__).strip():
+        parts.append(str(err.__cause__).strip().splitlines()[0].rstrip("."))
+    return "; ".join(parts).replace(":; ", ": ")
 
 
 @lru_cache(maxsize=1)
@@ -106,4 +132,5 @@ def normalised_score(task: str, value: float, planner: float | None = None) -> f
     return (float(value) - random) / span
 
 
-__all__ = ["RANDOM_RETURNS_FILE", "normalised_score", "random_baseline", "random_margin", "random_returns"]
+__all__ = ["RANDOM_RETURNS_FILE", "command_arguments", "normalised_score", "one_line_error", "random_baseline",
+           "random_margin", "random_returns"]

@@ -28,6 +28,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from torchrl.envs.utils import step_mdp
 
+from ddpg_trl.baselines import command_arguments, one_line_error
 from ddpg_trl.baselines.costs import COSTS, make_cost
 from ddpg_trl.baselines.dynamics import MujocoDynamics
 from ddpg_trl.baselines.ilqg import ilqg
@@ -225,9 +226,8 @@ def planner_settings(cfg, overrides: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: ``python -m ddpg_trl.baselines.planner``."""
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    argv = command_arguments(argv, __doc__)
+    if argv is None:
         return
     try:
         episodes, overrides, chosen = _parse(argv)
@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> None:
             raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: "
                              f"{', '.join(sorted(COSTS))}")
     except (ValueError, HydraException, OmegaConfBaseException) as err:
-        sys.exit(f"error: {' '.join(str(err).split())}")
+        sys.exit(f"error: {one_line_error(err)}")
     torch.set_num_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)

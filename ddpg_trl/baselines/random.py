@@ -29,7 +29,7 @@ from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 from torchrl.envs import EnvBase
 
-from ddpg_trl.baselines import RANDOM_RETURNS_FILE
+from ddpg_trl.baselines import RANDOM_RETURNS_FILE, command_arguments, one_line_error
 from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
 from ddpg_trl.config import available_tasks, check_task_argument, config_dir
 from ddpg_trl.versions import software_versions
@@ -124,15 +124,6 @@ def _parse(argv: list[str]) -> tuple[bool, int, Path, list[str]]:
     return all_tasks, episodes, out, overrides
 
 
-def _one_line(err: Exception) -> str:
-    """Hydra's and OmegaConf's messages span lines and keep the reason in ``__cause__``: one line of both."""
-    text = str(err).split("Config search path")[0]  # Hydra's search-path dump says nothing about the input
-    parts = [" ".join(line.split()).rstrip(".") for line in text.splitlines() if line.strip()]
-    if err.__cause__ is not None and str(err.__cause__).strip():
-        parts.append(str(err.__cause__).strip().splitlines()[0].rstrip("."))
-    return "; ".join(parts).replace(":; ", ": ")
-
-
 def _report(result: dict) -> str:
     return (f"{result['task']}: random-policy return over {result['episodes']} episodes: "
             f"{result['return_mean']:.1f} +- {result['return_std']:.1f}")
@@ -174,9 +165,8 @@ def measure_all(overrides: list[str], episodes: int, command: str, out: Path = D
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: ``python -m ddpg_trl.baselines.random``."""
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+    argv = command_arguments(argv, __doc__)
+    if argv is None:
         return
     try:
         all_tasks, episodes, out, overrides = _parse(argv)
@@ -189,7 +179,7 @@ def main(argv: list[str] | None = None) -> None:
         check_task_argument(overrides)  # exits with training's one-line message on a missing/unknown task
         result = measure_random(_compose(overrides), episodes)
     except (UsageError, HydraException, OmegaConfBaseException) as err:
-        sys.exit(f"error: {_one_line(err)}")
+        sys.exit(f"error: {one_line_error(err)}")
     print(_report(result))
     print(json.dumps(result))
 
