@@ -9,14 +9,20 @@ both (``planner.horizon=80``). Episodes are the test episodes of training:
 the environment comes from the same factory with the evaluation seed (``seed + EVAL_SEED_OFFSET``), and
 returns are the environment's own rewards. The last line printed is one JSON object:
 ``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings", "returns"}``.
+
+``python -m ddpg_trl.baselines.planner --all [episodes=N]`` measures every task that has a cost, each with its
+own planner, and writes ``ddpg_trl/baselines/planner_returns.json``.
 """
 
 from __future__ import annotations
 
 import copy
+import datetime
 import json
+import shlex
 import sys
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -34,9 +40,11 @@ from ddpg_trl.baselines.dynamics import MujocoDynamics
 from ddpg_trl.baselines.ilqg import ilqg
 from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
 from ddpg_trl.config import check_task_argument, config_dir
+from ddpg_trl.versions import software_versions
 
 DEFAULT_EPISODES = 10
 DEFAULT_PLANNER = "ilqg"
+DEFAULT_OUT = Path(__file__).resolve().parent / "planner_returns.json"  # what --all writes
 
 
 class ILQGPlanner:
@@ -224,37 +232,90 @@ def planner_settings(cfg, overrides: list[str]) -> dict:
     return settings
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Console entry point: ``python -m ddpg_trl.baselines.planner``."""
-    argv = command_arguments(argv, __doc__)
-    if argv is None:
-        return
-    try:
-        episodes, overrides, chosen = _parse(argv)
-        check_task_argument(overrides)
-        cfg = _compose(overrides, chosen)
-        settings = planner_settings(cfg, overrides)
-        planner = instantiate(OmegaConf.create(settings))
-        if cfg.task_name not in COSTS:
-            raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: "
-                             f"{', '.join(sorted(COSTS))}")
-    except (ValueError, HydraException, OmegaConfBaseException) as err:
-        sys.exit(f"error: {one_line_error(err)}")
+def measure_planner(overrides: list[str], chosen: bool, episodes: int) -> dict:
+    """Play ``episodes`` test episodes of the task in ``overrides`` with its planner.
+
+    Args:
+        overrides: Hydra overrides of the training config, ``+task=NAME`` among them (and ``+planner=NAME``
+            when ``chosen``).
+        chosen: whether ``overrides`` pick the planner; else the task's default does.
+        episodes: number of episodes.
+
+    Returns:
+        ``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings",
+        "returns", "seed"}``.
+
+    Raises:
+        ValueError: the task has no cost (or is not a dm_control task); Hydra's errors for bad overrides.
+
+    Example:
+        >>> measure_planner(["+task=pendulum_swingup"], False, episodes=1)["planner"]  # doctest: +SKIP
+        'ilqg'
+    """
+    cfg = _compose(overrides, chosen)
+    settings = planner_settings(cfg, overrides)
+    planner = instantiate(OmegaConf.create(settings))
+    if cfg.task_name not in COSTS:
+        raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
     torch.set_num_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)
     try:
         returns, seconds = planner_returns(env, planner, cfg.task_name, episodes)
     except TypeError as err:  # not a dm_control environment
-        sys.exit(f"error: {err}")
+        raise ValueError(str(err)) from err
     finally:
         env.close()
-    result = {"task": cfg.task_name, "planner": planner.name, "return_mean": float(np.mean(returns)),
-              "return_std": float(np.std(returns)), "episodes": episodes, "seconds_per_episode": round(seconds, 2),
-              "settings": {k: v for k, v in settings.items() if k != "_target_"}, "returns": returns,
-              "seed": int(cfg.seed)}
-    print(f"{cfg.task_name}: {planner.name} return over {episodes} episodes: {result['return_mean']:.1f} "
-          f"+- {result['return_std']:.1f} ({seconds:.1f} s per episode)")
+    return {"task": cfg.task_name, "planner": planner.name, "return_mean": float(np.mean(returns)),
+            "return_std": float(np.std(returns)), "episodes": episodes, "seconds_per_episode": round(seconds, 2),
+            "settings": {k: v for k, v in settings.items() if k != "_target_"}, "returns": returns,
+            "seed": int(cfg.seed)}
+
+
+def measure_all(overrides: list[str], episodes: int, command: str, out: Path = DEFAULT_OUT) -> dict:
+    """Measure every task that has a cost, each with its own planner, and write the document to ``out``.
+
+    Returns:
+        ``{"command", "date", "episodes", "versions", "tasks": {task: {...}}}``, each task's entry as
+        :func:`measure_planner` gives it.
+    """
+    tasks = {}
+    for task in sorted(COSTS):
+        tasks[task] = measure_planner([f"+task={task}", *overrides], False, episodes)
+        print(_report(tasks[task]), flush=True)
+    document = {"command": command, "date": datetime.date.today().isoformat(), "episodes": episodes,
+                "versions": software_versions(), "tasks": tasks}
+    out.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    return document
+
+
+def _report(result: dict) -> str:
+    return (f"{result['task']}: {result['planner']} return over {result['episodes']} episodes: "
+            f"{result['return_mean']:.1f} +- {result['return_std']:.1f} ({result['seconds_per_episode']:.1f} s "
+            "per episode)")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: ``python -m ddpg_trl.baselines.planner``."""
+    argv = command_arguments(argv, __doc__)
+    if argv is None:
+        return
+    try:
+        if "--all" in argv:
+            rest = [a for a in argv if a != "--all"]
+            if any(a.lstrip("+").startswith(("task=", "planner=")) for a in rest):
+                raise ValueError("--all measures every task with its own planner; drop +task= and planner=")
+            episodes, overrides, _ = _parse(rest)
+            command = shlex.join(["python", "-m", "ddpg_trl.baselines.planner", *argv])
+            measure_all(overrides, episodes, command)
+            print(f"wrote {DEFAULT_OUT}")
+            return
+        episodes, overrides, chosen = _parse(argv)
+        check_task_argument(overrides)
+        result = measure_planner(overrides, chosen, episodes)
+    except (ValueError, HydraException, OmegaConfBaseException) as err:
+        sys.exit(f"error: {one_line_error(err)}")
+    print(_report(result))
     print(json.dumps(result))
 
 
