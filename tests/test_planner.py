@@ -175,3 +175,23 @@ def test_bad_planner_input_gets_one_error_line(tmp_path, args, message):
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], proc.stderr[-2000:]
+
+
+def test_all_tasks_are_measured_into_one_file(tmp_path):
+    """`--all` covers every task with a cost, each with its own planner, and records the command."""
+    import json
+
+    from ddpg_trl.baselines.costs import COSTS
+    from tests.conftest import run_module
+
+    out = tmp_path / "planner.json"
+    proc = run_module("ddpg_trl.baselines.planner", "--all", "episodes=1", "env.max_episode_steps=3",
+                      "planner.horizon=4", f"--out={out}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    document = json.loads(out.read_text())
+    assert sorted(document["tasks"]) == sorted(COSTS)
+    assert document["tasks"]["cartpole_swingup"]["planner"] == "mppi"  # the task file's choice
+    assert document["tasks"]["pendulum_swingup"]["planner"] == "ilqg"
+    # The command line wins over a task file (reacher plans 30 steps ahead by its own).
+    assert all(entry["settings"]["horizon"] == 4 for entry in document["tasks"].values())
+    assert "--all" in document["command"] and document["versions"]["mujoco"]

@@ -11,7 +11,7 @@ returns are the environment's own rewards. The last line printed is one JSON obj
 ``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings", "returns"}``.
 
 ``python -m ddpg_trl.baselines.planner --all [episodes=N]`` measures every task that has a cost, each with its
-own planner, and writes ``ddpg_trl/baselines/planner_returns.json``.
+own planner, and writes ``ddpg_trl/baselines/planner_returns.json`` (``--out=PATH``: elsewhere).
 """
 
 from __future__ import annotations
@@ -302,13 +302,14 @@ def main(argv: list[str] | None = None) -> None:
         return
     try:
         if "--all" in argv:
-            rest = [a for a in argv if a != "--all"]
+            out = Path(next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), DEFAULT_OUT))
+            rest = [a for a in argv if a != "--all" and not a.startswith("--out=")]
             if any(a.lstrip("+").startswith(("task=", "planner=")) for a in rest):
                 raise ValueError("--all measures every task with its own planner; drop +task= and planner=")
             episodes, overrides, _ = _parse(rest)
             command = shlex.join(["python", "-m", "ddpg_trl.baselines.planner", *argv])
-            measure_all(overrides, episodes, command)
-            print(f"wrote {DEFAULT_OUT}")
+            measure_all(overrides, episodes, command, out)
+            print(f"wrote {out}")
             return
         episodes, overrides, chosen = _parse(argv)
         check_task_argument(overrides)
