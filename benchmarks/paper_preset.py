@@ -159,7 +159,14 @@ def main() -> None:
     previous = RESULTS / "paper_preset.json"
     tasks = json.loads(previous.read_text())["tasks"] if previous.is_file() else {}
     for task in args.tasks:
-        tasks[task] = task_summary(task, args.seeds, args.frames, args.impls)
+        # Implementations not run this time keep their entries (and their own budget) from earlier runs.
+        kept = {k: v for k, v in tasks.get(task, {}).get("impls", {}).items() if k not in args.impls}
+        summary = task_summary(task, args.seeds, args.frames, args.impls)
+        if kept:
+            summary["impls"] = {**kept, **summary["impls"]}
+            summary["kept_from_earlier"] = sorted(kept)
+            summary["goals"] = goals(task, summary)
+        tasks[task] = summary
     write_result("paper_preset", {"reference_flags": REFERENCE_FLAGS, "tasks": tasks})
 
 

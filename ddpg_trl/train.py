@@ -30,6 +30,9 @@ from ddpg_trl.trainer import DDPGTrainer, NonFiniteError, TrainingInterrupted
 from ddpg_trl.versions import record_versions
 
 RESUME_OVERRIDABLE = ("total_frames", "progress", "threads")  # what may change when a run continues
+NOT_TRAINING = ("task_planner", "planner")  # keys training never reads: a run continues whatever they are
+# Defaults that changed after runs were made with the old ones: such a run continues with the old value.
+CHANGED_DEFAULTS = {"trainer.update_order": "joint"}
 RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holding these holds a run
 
 
@@ -76,6 +79,9 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False, state: di
         raise CheckpointError(f"{str(run_dir)!r} holds no config.yaml: it is not a ddpg_trl run directory")
     state = state if state is not None else load_checkpoint(file)
     cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), state["config"])
+    for key, old in CHANGED_DEFAULTS.items():
+        if OmegaConf.select(OmegaConf.create(state["config"]), key) is None:
+            OmegaConf.update(cfg, key, old)
     _check_same_run(cfg, OmegaConf.load(run_dir / "config.yaml"), file)
     cfg.run_dir = str(run_dir)  # the directory may have moved since the run started
     for override in overrides:
@@ -116,7 +122,7 @@ def _auto_resume(cfg: DictConfig, run_dir: Path) -> float:
     except CheckpointError as err:
         sys.exit(f"error: {err}")
     saved = OmegaConf.create(state["config"])
-    free = ("run_dir", "resume", *RESUME_OVERRIDABLE)
+    free = ("run_dir", "resume", *RESUME_OVERRIDABLE, *NOT_TRAINING)
     current = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
     changed = [k for k in _changed_keys(saved, current) if k.split(".")[0] not in free]
     if changed:

@@ -171,6 +171,42 @@ def test_resume_auto_continues_a_relaunched_job_and_skips_a_finished_one(tmp_pat
     assert read_metrics(run_dir)[-1]["frames"] == 1200
 
 
+def _as_if_older(run_dir: Path, *keys: str) -> None:
+    """Remove dotted ``keys`` from the config in the run's latest checkpoint: a run made before they existed."""
+    latest = run_dir / "checkpoints" / "latest.pt"
+    state = load_checkpoint(latest)
+    for key in keys:
+        *parents, leaf = key.split(".")
+        node = state["config"]
+        for name in parents:
+            node = node[name]
+        del node[leaf]
+    torch.save(state, latest)
+
+
+def test_a_run_from_before_the_sequential_update_continues_with_the_joint_one(tmp_path):
+    """The default update order changed; an older run resumes with the order it ran with."""
+    run_dir = tmp_path / "run"
+    first = run_module("ddpg_trl.train", *ARGS, "total_frames=800", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "update_order: sequential" in (run_dir / "config.yaml").read_text()
+    _as_if_older(run_dir, "trainer.update_order")
+    resumed = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=1200", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert "update_order: joint" in (run_dir / "config.yaml").read_text()
+
+
+def test_resume_auto_ignores_keys_training_does_not_read(tmp_path):
+    """A task file that gains planner settings does not stop its older runs from continuing."""
+    run_dir = tmp_path / "run"
+    args = [*ARGS, "resume=auto", f"hydra.run.dir={run_dir}"]
+    first = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    _as_if_older(run_dir, "task_planner")
+    longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
+    assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
+
+
 def _submitit_task_pid(folder: Path) -> int | None:
     """The process running the submitit job whose files are under ``folder``."""
     for proc in Path("/proc").iterdir():
