@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml  # PyYAML comes with omegaconf; config.yaml is plain, resolved YAML
 
+from ddpg_trl.baselines import PAPER_NORMALISED
 from ddpg_trl.metrics import read_metrics
 from ddpg_trl.versions import PACKAGES, read_versions
 
@@ -31,15 +32,20 @@ RESAMPLES = 10_000  # bootstrap resamples of the seeds, for the table and the cu
 LEVEL = 0.95
 RNG_SEED = 0  # a fixed bootstrap RNG, so the same runs always give the same report
 NO_ABLATION = "none"
-NORMALISED_NOTE = ("Normalised scores (random = 0, planner = 1) need planner returns, which do not exist yet, "
-                   "so the table shows raw returns and the margin over the random policy.")
+NORMALISED_NOTE = ("Normalised scores put the uniform-random policy at 0 and the planning baseline at 1: "
+                   "(R - random) / (planner - random), with the planner's mean return from "
+                   "`python -m ddpg_trl.baselines.planner --all` (n/a for tasks it has no return for). \"paper's "
+                   "normalised R_av\" is the paper's Table 1 for the closest of its tasks and the same observations; "
+                   "its tasks were its own MuJoCo models and its planner iLQG, so the comparison is loose. The "
+                   "margin over the random policy is shown for every task.")
 SCORES_NOTE = ("A run's final score is its last `eval/return_mean`. R_av is the mean of the final scores over the "
                "seeds of a row, R_best the best seed's. The 95% CI is a percentile bootstrap of R_av: the seeds "
                f"resampled with replacement {RESAMPLES:,} times (fixed RNG seed {RNG_SEED}); with one seed it is "
                "the value itself. \"random\" is the uniform-random policy's mean return (`ddpg_trl.baselines`); "
                "n/a where the task has no measured baseline. \"frames\" are the frames of the final evaluations.")
 CURVES_NOTE = ("Eval return against frames: the mean over seeds with a 95% percentile-bootstrap band over seeds "
-               f"({RESAMPLES:,} resamples at each evaluation).")
+               f"({RESAMPLES:,} resamples at each evaluation). Horizontal lines: the random policy's and the "
+               "planner's returns, where measured; with both, the right axis reads the normalised score.")
 CALIBRATION_NOTE = ("As the paper's Figure 3: the critic's Q(s_t, a_t) against the discounted return observed "
                     "from s_t (gamma = `loss.gamma`), for the steps of each run's last evaluation in "
                     "`q_calibration.jsonl`, pooled over seeds. Points on the dashed y = x line are estimated "
@@ -243,17 +249,22 @@ def summarise(runs: Iterable[Run]) -> list[dict]:
         >>> rows[0]["task"], rows[0]["setting"], rows[0]["n"]                        # doctest: +SKIP
         ('pendulum', 'paper / state', 2)
     """
-    baseline = random_baseline()
+    baseline, planners = random_baseline(), planner_baseline()
     rows = []
     for (task, _), group in _groups(runs, lambda r: (r.task, _setting_key(r))).items():
         finals = [r.final for r in group]
-        r_av = float(np.mean(finals))
-        rand = baseline.get(task)
+        r_av, r_best = float(np.mean(finals)), max(finals)
+        rand, plan = baseline.get(task), planners.get(task)
+        scale = None if rand is None or plan is None or plan == rand else plan - rand
+        paper = PAPER_NORMALISED.get(task, {}).get(group[0].obs) if group[0].ablation == NO_ABLATION else None
         rows.append({"task": task, "setting": group[0].setting, "preset": group[0].preset,
                      "obs": group[0].obs, "ablation": group[0].ablation, "n": len(group),
                      "frames": (min(r.frames[-1] for r in group), max(r.frames[-1] for r in group)),
-                     "r_av": r_av, "ci": bootstrap_ci(finals), "r_best": max(finals), "random": rand,
-                     "margin": None if rand is None else r_av - rand})
+                     "r_av": r_av, "ci": bootstrap_ci(finals), "r_best": r_best, "random": rand,
+                     "margin": None if rand is None else r_av - rand, "planner": plan,
+                     "r_av_normalised": None if scale is None else (r_av - rand) / scale,
+                     "r_best_normalised": None if scale is None else (r_best - rand) / scale,
+                     "paper_normalised": paper})
     return rows
 
 
@@ -274,9 +285,23 @@ def random_baseline() -> dict[str, float]:
         return {}
 
 
+def planner_baseline() -> dict[str, float]:
+    """The planner's mean return per task, from ``ddpg_trl.baselines``; ``{}`` where none is shipped.
+
+    Example:
+        >>> planner_baseline().get("cartpole_swingup")                               # doctest: +SKIP
+        850.2
+    """
+    api = _baseline_module()
+    try:
+        return dict(api.planner_returns()) if api is not None and hasattr(api, "planner_returns") else {}
+    except (OSError, ValueError, KeyError):  # a malformed planner_returns.json
+        return {}
+
+
 def _baseline_module():
     """The module that provides ``random_returns``: ``ddpg_trl.baselines.random`` or its package."""
-    for name in ("ddpg_trl.baselines.random", "ddpg_trl.baselines"):
+    for name in ("ddpg_trl.baselines", "ddpg_trl.baselines.random"):
         try:
             module = importlib.import_module(name)
         except ImportError:
@@ -338,13 +363,16 @@ def _save(fig, path: Path) -> None:
     _pyplot().close(fig)
 
 
-def plot_curves(groups: dict[str, list[Run]], path: Path, title: str) -> Path:
+def plot_curves(groups: dict[str, list[Run]], path: Path, title: str, random: float | None = None,
+                planner: float | None = None) -> Path:
     """Eval return against frames, one line (mean over seeds, 95% bootstrap band) per group.
 
     Args:
         groups: ``{label: runs}``, e.g. ``{"paper / state": [...]}``.
         path: the PNG to write.
         title: the figure's title.
+        random: the random policy's return, drawn as a horizontal line (``None``: none).
+        planner: the planner's return, drawn likewise; with both, a normalised-score axis on the right.
 
     Example:
         >>> plot_curves({"paper / state": runs}, Path("report/curves_pendulum.png"), "pendulum")  # doctest: +SKIP
@@ -355,6 +383,13 @@ def plot_curves(groups: dict[str, list[Run]], path: Path, title: str) -> Path:
         frames, mean, low, high = mean_curve(runs)
         line, = ax.plot(frames, mean, marker="o" if len(frames) < 20 else None, label=f"{label} (n={len(runs)})")
         ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    for level, name, style in ((random, "random policy", ":"), (planner, "planner", "--")):
+        if level is not None:
+            ax.axhline(level, color="grey", linestyle=style, linewidth=1, label=f"{name} ({level:.1f})")
+    if random is not None and planner is not None and planner != random:
+        span = planner - random
+        ax.secondary_yaxis("right", functions=(lambda r: (r - random) / span, lambda n: n * span + random),
+                           ).set_ylabel("normalised score (random 0, planner 1)")
     ax.set(title=title, xlabel="frames", ylabel="eval return (mean over seeds)")
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
@@ -423,10 +458,12 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def _score_table(rows: list[dict]) -> str:
-    header = ["task", "setting", "seeds (n)", "frames", "R_av", "95% CI", "R_best", "random", "R_av - random"]
+    header = ["task", "setting", "seeds (n)", "frames", "R_av", "95% CI", "R_best", "random", "R_av - random",
+              "planner", "normalised R_av", "normalised R_best", "paper's normalised R_av"]
     return _table(header, [[r["task"], r["setting"], str(r["n"]), _fmt_frames(r["frames"]), _fmt(r["r_av"]),
                             f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", _fmt(r["r_best"]), _fmt(r["random"]),
-                            _fmt(r["margin"])] for r in rows])
+                            _fmt(r["margin"]), _fmt(r["planner"]), _fmt(r["r_av_normalised"], 3),
+                            _fmt(r["r_best_normalised"], 3), _fmt(r["paper_normalised"], 3)] for r in rows])
 
 
 def _section_scores(rows: list[dict]) -> str:
@@ -442,7 +479,8 @@ def _section_curves(runs: list[Run], figures: Path, report: Path) -> str:
     parts = ["## Learning curves", CURVES_NOTE]
     for task, task_runs in _groups(runs, lambda r: r.task).items():
         settings = _groups(task_runs, lambda r: r.setting)
-        png = plot_curves(settings, figures / f"curves_{_slug(task)}.png", f"{task}: eval return")
+        png = plot_curves(settings, figures / f"curves_{_slug(task)}.png", f"{task}: eval return",
+                          random=random_baseline().get(task), planner=planner_baseline().get(task))
         parts += [f"### {task}", _image(png, report, f"{task} learning curves")]
     return "\n\n".join(parts)
 

@@ -67,7 +67,9 @@ def test_table_has_a_row_per_setting_with_the_runs_scores(sweep, report):
     text = report[0].read_text()
     assert "## Final scores" in text
     for setting, ablation in [("paper / state", "none"), ("paper / state / no_batch_norm", "no_batch_norm")]:
-        _, _, n, frames, r_av, ci, r_best, random, margin = _table_row(text, "pendulum", setting)
+        _, _, n, frames, r_av, ci, r_best, random, margin, planner, norm_av, norm_best, paper = _table_row(
+            text, "pendulum", setting)
+        assert (planner, norm_av, norm_best) == ("n/a", "n/a", "n/a")  # the planner has no Gymnasium task
         finals = _final_scores(sweep, ablation)
         assert int(n) == len(finals) == (2 if ablation == "none" else 1)
         assert frames == "300"
@@ -78,6 +80,25 @@ def test_table_has_a_row_per_setting_with_the_runs_scores(sweep, report):
         if random != "n/a":
             assert abs(float(margin) - (float(r_av) - float(random))) <= 0.1 + 1e-9
     assert "planner" in text and "margin over the random policy" in text
+
+
+def test_normalised_scores_put_random_at_zero_and_the_planner_at_one(monkeypatch, tmp_path):
+    """A hand-computed row: random 27.2, planner 827.2, final scores 500 and 700."""
+    from ddpg_trl import report as report_module
+    from ddpg_trl.report import Run
+
+    monkeypatch.setattr(report_module, "random_baseline", lambda: {"cartpole_swingup": 27.2})
+    monkeypatch.setattr(report_module, "planner_baseline", lambda: {"cartpole_swingup": 827.2})
+    runs = [Run(path=tmp_path, name=f"s{seed}", task="cartpole_swingup", preset="paper", obs=obs, ablation="none",
+                seed=seed, gamma=0.99, frames=[0, 1000], returns=[0.0, final], calibration=None)
+            for obs in ("state", "pixels_state") for seed, final in ((0, 500.0), (1, 700.0))]
+    state, cntrl = summarise(runs)
+    assert state["r_av_normalised"] == pytest.approx((600 - 27.2) / 800)  # 0.716
+    assert state["r_best_normalised"] == pytest.approx((700 - 27.2) / 800)  # 0.841
+    assert state["paper_normalised"] == 0.844  # the paper's Table 1, low-dimensional
+    assert cntrl["paper_normalised"] is None  # the paper gives no figure for pixels and features together
+    monkeypatch.setattr(report_module, "planner_baseline", lambda: {})
+    assert summarise(runs)[0]["r_av_normalised"] is None
 
 
 def test_report_is_byte_identical_when_made_twice(report):

@@ -8,9 +8,10 @@ A normalised score puts the random policy at 0 and a reference planner at 1::
 
     score = (return - random) / (planner - random)
 
-The planner (``python -m ddpg_trl.baselines.planner``) has no shipped returns yet, so :func:`normalised_score`
-returns ``None`` unless one is passed, and reports show raw returns with :func:`random_margin`
-(``return - random``).
+The planner's returns (``python -m ddpg_trl.baselines.planner --all``) ship in ``planner_returns.json`` for the
+tasks it has a cost for; :func:`normalised_score` returns ``None`` unless a planner return is passed, and
+reports show a normalised score where the task has both baselines and the raw return with
+:func:`random_margin` (``return - random``) everywhere.
 """
 
 from __future__ import annotations
@@ -23,6 +24,19 @@ from importlib import resources
 from typing import Any
 
 RANDOM_RETURNS_FILE = "random_returns.json"  # next to this module, shipped as package data
+PLANNER_RETURNS_FILE = "planner_returns.json"  # written by python -m ddpg_trl.baselines.planner --all
+
+# The paper's Table 1, normalised R_av from low-dimensional features ("state") and from pixels, under the name of
+# the shipped task closest to each of the paper's own MuJoCo tasks (its reacher is taken as reacher_easy).
+PAPER_NORMALISED = {
+    "cartpole_swingup": {"state": 0.844, "pixels": 0.482},
+    "cartpole_balance": {"state": 0.951, "pixels": 0.335},
+    "pendulum_swingup": {"state": 0.946, "pixels": 0.663},
+    "reacher_easy": {"state": 0.720, "pixels": 0.194},
+    "cheetah_run": {"state": 0.903, "pixels": 0.457},
+    "walker2d": {"state": 0.705, "pixels": 0.944},
+    "hopper": {"state": 0.676, "pixels": 0.112},
+}
 
 
 def command_arguments(argv: list[str] | None, doc: str) -> list[str] | None:
@@ -74,6 +88,29 @@ def random_returns() -> dict[str, float]:
         ['ball_in_cup_catch', 'cartpole_balance']
     """
     return {task: float(entry["return_mean"]) for task, entry in random_baseline()["tasks"].items()}
+
+
+@lru_cache(maxsize=1)
+def planner_baseline() -> dict[str, Any]:
+    """The shipped planner document (``command``, ``date``, ``episodes``, ``versions``, ``tasks``), or ``{}``
+    before one has been measured.
+
+    Example:
+        >>> planner_baseline()["tasks"]["cartpole_swingup"]["planner"]  # doctest: +SKIP
+        'mppi'
+    """
+    resource = resources.files(__name__).joinpath(PLANNER_RETURNS_FILE)
+    return json.loads(resource.read_text(encoding="utf-8")) if resource.is_file() else {}
+
+
+def planner_returns() -> dict[str, float]:
+    """Mean episode return of the planning baseline, per task that has one (``{}`` before any).
+
+    Example:
+        >>> sorted(planner_returns())[:1]  # doctest: +SKIP
+        ['cartpole_balance']
+    """
+    return {task: float(entry["return_mean"]) for task, entry in planner_baseline().get("tasks", {}).items()}
 
 
 def _random_mean(task: str) -> float:
@@ -132,5 +169,6 @@ def normalised_score(task: str, value: float, planner: float | None = None) -> f
     return (float(value) - random) / span
 
 
-__all__ = ["RANDOM_RETURNS_FILE", "command_arguments", "normalised_score", "one_line_error", "random_baseline",
+__all__ = ["PAPER_NORMALISED", "PLANNER_RETURNS_FILE", "RANDOM_RETURNS_FILE", "command_arguments",
+           "normalised_score", "one_line_error", "planner_baseline", "planner_returns", "random_baseline",
            "random_margin", "random_returns"]

@@ -34,7 +34,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from torchrl.envs.utils import step_mdp
 
-from ddpg_trl.baselines import command_arguments, one_line_error
+from ddpg_trl.baselines import PLANNER_RETURNS_FILE, command_arguments, one_line_error
 from ddpg_trl.baselines.costs import COSTS, make_cost
 from ddpg_trl.baselines.dynamics import MujocoDynamics
 from ddpg_trl.baselines.ilqg import ilqg
@@ -44,7 +44,7 @@ from ddpg_trl.versions import software_versions
 
 DEFAULT_EPISODES = 10
 DEFAULT_PLANNER = "ilqg"
-DEFAULT_OUT = Path(__file__).resolve().parent / "planner_returns.json"  # what --all writes
+DEFAULT_OUT = Path(__file__).resolve().parent / PLANNER_RETURNS_FILE  # what --all writes
 
 
 class ILQGPlanner:
