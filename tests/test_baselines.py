@@ -97,3 +97,18 @@ def test_score_arithmetic_on_shipped_data():
         normalised_score("cheetah_run", 1.0, planner=random)
     with pytest.raises(KeyError, match="no random baseline for task 'nope'"):
         random_margin("nope", 1.0)
+
+
+def test_shipped_planner_data_covers_every_task_with_a_cost_and_beats_random():
+    from ddpg_trl.baselines import planner_baseline, planner_returns
+    from ddpg_trl.baselines.costs import COSTS
+
+    document = planner_baseline()
+    assert sorted(document["tasks"]) == sorted(COSTS)
+    assert document["command"].startswith("python -m ddpg_trl.baselines.planner --all")
+    random = random_returns()
+    for task, entry in document["tasks"].items():
+        assert entry["planner"] in ("ilqg", "mppi") and entry["episodes"] == document["episodes"], task
+        assert len(entry["returns"]) == entry["episodes"] and entry["seconds_per_episode"] > 0, task
+        # The normaliser must stand well above the random policy, or scores against it mean little.
+        assert planner_returns()[task] > random[task] + 300, task

@@ -1,20 +1,25 @@
 """Faults during training: divergence stops the run cleanly; an unstable simulation only ends an episode."""
 
 import numpy as np
+import pytest
 
 from ddpg_trl.checkpoint import load_checkpoint
 from ddpg_trl.metrics import read_metrics
 from tests.conftest import build, run_module
 
 
-def test_a_diverging_run_stops_naming_the_loss_and_keeps_the_last_good_checkpoint(tmp_path):
+# A learning rate of 1e30 blows the critic up at its first step. The sequential update then takes the actor's
+# loss through that critic within the same update; the joint one meets it in the next update's critic loss.
+@pytest.mark.parametrize("order, first_bad", [("sequential", "loss/actor is nan at update 1 "),
+                                              ("joint", "loss/critic is nan at update 2 ")])
+def test_a_diverging_run_stops_naming_the_loss_and_keeps_the_last_good_checkpoint(tmp_path, order, first_bad):
     run_dir = tmp_path / "run"
     proc = run_module("ddpg_trl.train", "+task=pendulum", "total_frames=300", "init_random_frames=100",
                       "checkpoint_every=50", "eval_every=1000", "eval_episodes=1", "progress=false",
                       "buffer.batch_size=16", "logger=none", "optim.critic.lr=1e30", "optim.actor.lr=1e30",
-                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
+                      f"trainer.update_order={order}", f"hydra.run.dir={run_dir}", cwd=tmp_path)
     assert proc.returncode == 1
-    assert "training diverged: loss/critic is nan" in proc.stderr and "(frame 100)" in proc.stderr
+    assert f"training diverged: {first_bad}(frame 100)" in proc.stderr, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
     assert load_checkpoint(run_dir)["counters"]["frames"] == 50  # written before learning began
 
