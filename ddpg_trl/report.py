@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml  # PyYAML comes with omegaconf; config.yaml is plain, resolved YAML
 
-from ddpg_trl.baselines import PAPER_NORMALISED
+from ddpg_trl.baselines import PAPER_NORMALISED, planner_returns
 from ddpg_trl.metrics import read_metrics
 from ddpg_trl.versions import PACKAGES, read_versions
 
@@ -292,16 +292,15 @@ def planner_baseline() -> dict[str, float]:
         >>> planner_baseline().get("cartpole_swingup")                               # doctest: +SKIP
         850.2
     """
-    api = _baseline_module()
     try:
-        return dict(api.planner_returns()) if api is not None and hasattr(api, "planner_returns") else {}
+        return planner_returns()
     except (OSError, ValueError, KeyError):  # a malformed planner_returns.json
         return {}
 
 
 def _baseline_module():
     """The module that provides ``random_returns``: ``ddpg_trl.baselines.random`` or its package."""
-    for name in ("ddpg_trl.baselines", "ddpg_trl.baselines.random"):
+    for name in ("ddpg_trl.baselines.random", "ddpg_trl.baselines"):
         try:
             module = importlib.import_module(name)
         except ImportError:
@@ -477,10 +476,11 @@ def _section_scores(rows: list[dict]) -> str:
 
 def _section_curves(runs: list[Run], figures: Path, report: Path) -> str:
     parts = ["## Learning curves", CURVES_NOTE]
+    randoms, planners = random_baseline(), planner_baseline()
     for task, task_runs in _groups(runs, lambda r: r.task).items():
         settings = _groups(task_runs, lambda r: r.setting)
         png = plot_curves(settings, figures / f"curves_{_slug(task)}.png", f"{task}: eval return",
-                          random=random_baseline().get(task), planner=planner_baseline().get(task))
+                          random=randoms.get(task), planner=planners.get(task))
         parts += [f"### {task}", _image(png, report, f"{task} learning curves")]
     return "\n\n".join(parts)
 

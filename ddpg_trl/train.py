@@ -79,8 +79,9 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False, state: di
         raise CheckpointError(f"{str(run_dir)!r} holds no config.yaml: it is not a ddpg_trl run directory")
     state = state if state is not None else load_checkpoint(file)
     cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), state["config"])
+    saved = OmegaConf.create(state["config"])
     for key, old in CHANGED_DEFAULTS.items():
-        if OmegaConf.select(OmegaConf.create(state["config"]), key) is None:
+        if OmegaConf.select(saved, key) is None:
             OmegaConf.update(cfg, key, old)
     _check_same_run(cfg, OmegaConf.load(run_dir / "config.yaml"), file)
     cfg.run_dir = str(run_dir)  # the directory may have moved since the run started

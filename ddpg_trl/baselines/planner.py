@@ -26,10 +26,11 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import HydraException
-from hydra.utils import instantiate
+from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from torchrl.envs.utils import step_mdp
@@ -124,8 +125,6 @@ class MPPIPlanner:
 
     def act(self, physics) -> np.ndarray:
         """The control to execute now, from the simulator's current state (read only)."""
-        from mujoco import rollout
-
         state = np.empty(mujoco.mj_stateSize(self.model, self.spec))
         mujoco.mj_getState(physics.model.ptr, physics.data.ptr, state, self.spec)
         x0 = self.dynamics.state_of(physics.data.ptr)
@@ -223,8 +222,7 @@ def planner_settings(cfg, overrides: list[str]) -> dict:
     """``conf/planner/NAME.yaml``, then the task file's ``task_planner.NAME``, then the command line's
     ``planner.KEY=...`` overrides, in rising precedence."""
     settings = OmegaConf.to_container(cfg.planner, resolve=True)
-    name = settings["_target_"].rsplit(".", 1)[-1]
-    name = {"ILQGPlanner": "ilqg", "MPPIPlanner": "mppi"}.get(name, name)
+    name = get_class(settings["_target_"]).name  # "ilqg" or "mppi", the key of task_planner
     task = cfg.get("task_planner")
     from_task = (OmegaConf.to_container(task, resolve=True) if task else {}).get(name) or {}
     given = {o.split("=", 1)[0].split(".", 1)[1] for o in overrides if o.lstrip("+").startswith("planner.")}
