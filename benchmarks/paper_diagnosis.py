@@ -47,6 +47,10 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "no_bn": (["--no-bn"], "no batch normalization"),
     "reward_x10": (["--reward-scale", "10"], "rewards scaled by 10"),
     "final_init_3e-4": (["--final-init", "3e-4"], "output layers initialised 10x smaller"),
+    # The paper's own pace-setters, varied to measure how much of the preset's slowness they explain (the
+    # preset keeps the paper's values).
+    "tau_0.005": (["--tau", "0.005"], "target networks 5x faster (tau 0.005, the modern presets')"),
+    "actor_lr_1e-3": (["--actor-lr", "1e-3"], "actor learning rate 10x larger (1e-3, the critic's)"),
     "actor_step_before": (["--actor-step", "before"], "the actor's gradient through the critic before this "
                                                       "update's critic step (as the preset's DDPGLoss)"),
 }

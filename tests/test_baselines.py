@@ -105,10 +105,11 @@ def test_shipped_planner_data_covers_every_task_with_a_cost_and_beats_random():
 
     document = planner_baseline()
     assert sorted(document["tasks"]) == sorted(COSTS)
-    assert document["command"].startswith("python -m ddpg_trl.baselines.planner --all")
     random = random_returns()
     for task, entry in document["tasks"].items():
-        assert entry["planner"] in ("ilqg", "mppi") and entry["episodes"] == document["episodes"], task
+        assert entry["command"].startswith("python -m ddpg_trl.baselines.planner --all"), task
+        assert entry["versions"]["mujoco"] and entry["date"], task
+        assert entry["planner"] in ("ilqg", "mppi") and entry["task"] == task, task
         assert len(entry["returns"]) == entry["episodes"] and entry["seconds_per_episode"] > 0, task
         # The normaliser must stand well above the random policy, or scores against it mean little.
         assert planner_returns()[task] > random[task] + 300, task

@@ -120,6 +120,30 @@ def _full_state(physics):
     return state
 
 
+def test_the_cheetah_cost_reads_the_speed_its_reward_is_made_of():
+    """Along a random episode the cost, from the state's sensors alone, is minus the task's reward wherever the
+    cheetah moves forwards, and minus speed / 10 (no floor) where it goes backwards."""
+    from ddpg_trl.baselines.costs import make_cost
+
+    env = suite.load("cheetah", "run", task_kwargs={"random": 0})
+    env.reset()
+    cost = make_cost("cheetah_run", env.physics)
+    rng = np.random.default_rng(0)
+    spec = env.action_spec()
+    forwards = backwards = 0
+    for _ in range(300):
+        reward = env.step(rng.uniform(spec.minimum, spec.maximum)).reward
+        data = env.physics.data  # dm_control leaves the sensors of the state it stepped to
+        x = np.concatenate([data.qpos, data.qvel, data.act])
+        value = cost.running(x, np.zeros(spec.shape), data.sensordata.copy())
+        speed = env.physics.speed()
+        assert value == pytest.approx(-min(speed, 10.0) / 10.0, abs=1e-12)
+        if speed >= 0:
+            assert -value == pytest.approx(reward, abs=1e-9)
+        forwards, backwards = forwards + (speed > 0), backwards + (speed < 0)
+    assert forwards > 0 and backwards > 0  # both sides of the surrogate were compared
+
+
 @pytest.mark.parametrize("name", ["ilqg", "mppi"])
 def test_planning_leaves_the_evaluated_environment_untouched(name):
     """Only the executed action moves the simulator: planning reads its state and changes nothing."""
@@ -163,7 +187,8 @@ def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_pa
 
 
 @pytest.mark.parametrize("args, message", [
-    (["+task=cheetah_run"], "no planner cost for task 'cheetah_run' yet"),
+    (["+task=hopper_hop"], "no planner cost for task 'hopper_hop' yet"),
+    (["+task=cheetah_run", "planner=ilqg"], "CheetahRunCost reads MuJoCo sensors, which ilqg cannot differentiate"),
     (["+task=cartpole_swingup", "episodes=0"], "episodes must be a positive integer, got '0'"),
     (["+task=cartpole_swingup", "planner=lqr"], "planner"),
     (["+task=no_such_task"], "no_such_task"),
@@ -194,4 +219,14 @@ def test_all_tasks_are_measured_into_one_file(tmp_path):
     assert document["tasks"]["pendulum_swingup"]["planner"] == "ilqg"
     # The command line wins over a task file (reacher plans 30 steps ahead by its own).
     assert all(entry["settings"]["horizon"] == 4 for entry in document["tasks"].values())
-    assert "--all" in document["command"] and document["versions"]["mujoco"]
+    entry = document["tasks"]["reacher_easy"]
+    assert "--all" in entry["command"] and entry["versions"]["mujoco"]
+
+    # --tasks= measures only those and keeps the other tasks' entries.
+    proc = run_module("ddpg_trl.baselines.planner", "--all", "--tasks=reacher_easy", "episodes=1",
+                      "env.max_episode_steps=2", "planner.horizon=3", f"--out={out}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    again = json.loads(out.read_text())
+    assert sorted(again["tasks"]) == sorted(COSTS)
+    assert again["tasks"]["reacher_easy"]["settings"]["horizon"] == 3
+    assert again["tasks"]["cartpole_swingup"] == document["tasks"]["cartpole_swingup"]

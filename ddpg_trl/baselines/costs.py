@@ -1,7 +1,10 @@
 """What the planners minimise on each task: the task's reward, or a smooth surrogate of it, as a cost.
 
 A cost is evaluated on batches: ``running(X [..., nx], U [..., nu]) -> [...]`` for each control step and
-``final(X [..., nx]) -> [...]`` at the horizon's end, with ``x = [qpos, qvel, act]``. Where a task's reward
+``final(X [..., nx]) -> [...]`` at the horizon's end, with ``x = [qpos, qvel, act]``. A cost whose reward
+reads MuJoCo sensors (a body's velocity) has ``uses_sensors = True`` and takes them as a third argument,
+``running(X, U, S [..., nsensordata])``, the sensor values of the states ``X``; only the sampling planner,
+whose batched rollouts record them, can use such a cost. Where a task's reward
 is smooth the cost is exactly its negative; where it is a tolerance with no margin (a flat 1 inside a region,
 0 outside, which gives a planner no gradient and a sampler no signal until it is reached), the cost is a smooth
 surrogate with the same optimum. Each task's choice is in :data:`COSTS` and in ``docs/baselines.md``.
@@ -26,6 +29,8 @@ class CartpoleCost:
     so a plan does not end with the cart drifting or racing towards the end of its rail (where the pole is
     knocked over); the reward's own centring term is too flat for a short horizon to see."""
 
+    uses_sensors = False
+
     terminal_weight, cart_weight, cart_speed_weight = 20.0, 1.0, 0.5
 
     def __init__(self, physics) -> None:
@@ -49,6 +54,8 @@ class PendulumCost:
     """Surrogate of pendulum swingup's reward (1 within 30 degrees of upright, else 0): ``1 - cos(angle)``,
     smallest upright, plus a small angular-velocity term so the pendulum is caught rather than swung through."""
 
+    uses_sensors = False
+
     velocity_weight = 0.01
 
     def __init__(self, physics) -> None:
@@ -66,6 +73,8 @@ class PendulumCost:
 class ReacherCost:
     """Surrogate of reacher's reward (1 while the fingertip touches the target, else 0): the fingertip's
     distance to the target (smoothed at zero), with the target of this episode."""
+
+    uses_sensors = False
 
     def __init__(self, physics) -> None:
         self.model = copy.copy(physics.model.ptr)
@@ -91,6 +100,35 @@ class ReacherCost:
         return self.running(X, None)
 
 
+def _address(model, kind, name: str) -> int:
+    """The index of a named joint's position (``"qpos"``), velocity (``"qvel"``) or sensor (``"sensor"``)."""
+    obj = mujoco.mjtObj.mjOBJ_SENSOR if kind == "sensor" else mujoco.mjtObj.mjOBJ_JOINT
+    index = mujoco.mj_name2id(model, obj, name)
+    if index < 0:
+        raise KeyError(f"the model has no {'sensor' if kind == 'sensor' else 'joint'} named {name!r}")
+    table = {"sensor": model.sensor_adr, "qpos": model.jnt_qposadr, "qvel": model.jnt_dofadr}[kind]
+    return int(table[index])
+
+
+class CheetahRunCost:
+    """Surrogate of cheetah run's reward (the torso subtree's forward speed over 10 m/s, capped at 1, and a
+    flat 0 for any backward speed): minus the speed over 10, capped at 1 but not floored, so that a plan
+    that goes backwards less fast still scores better."""
+
+    uses_sensors = True
+    run_speed = 10.0
+
+    def __init__(self, physics) -> None:
+        self.speed = _address(physics.model.ptr, "sensor", "torso_subtreelinvel")  # its x component first
+
+    def running(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
+        del X, U
+        return -np.minimum(S[..., self.speed], self.run_speed) / self.run_speed
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
+
+
 # task_name -> cost class; a task not listed has no planner yet.
 COSTS = {
     "cartpole_swingup": CartpoleCost,
@@ -98,6 +136,7 @@ COSTS = {
     "pendulum_swingup": PendulumCost,
     "reacher_easy": ReacherCost,
     "reacher_hard": ReacherCost,
+    "cheetah_run": CheetahRunCost,
 }
 
 

@@ -10,8 +10,9 @@ the environment comes from the same factory with the evaluation seed (``seed + E
 returns are the environment's own rewards. The last line printed is one JSON object:
 ``{"task", "planner", "return_mean", "return_std", "episodes", "seconds_per_episode", "settings", "returns"}``.
 
-``python -m ddpg_trl.baselines.planner --all [episodes=N]`` measures every task that has a cost, each with its
-own planner, and writes ``ddpg_trl/baselines/planner_returns.json`` (``--out=PATH``: elsewhere).
+``python -m ddpg_trl.baselines.planner --all [--tasks=A,B] [episodes=N]`` measures every task that has a cost
+(or those listed), each with its own planner, into ``ddpg_trl/baselines/planner_returns.json``
+(``--out=PATH``: elsewhere); entries of tasks not measured stay.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ class ILQGPlanner:
     """
 
     name = "ilqg"
+    reads_sensors = False  # its derivatives are those of the state: a cost that reads sensors is refused
 
     def __init__(self, horizon: int = 50, iterations: int = 3, first_iterations: int = 30,
                  regularization: float = 0.0) -> None:
@@ -72,7 +74,12 @@ class ILQGPlanner:
         self.regularization = regularization
 
     def reset(self, physics, cost, n_substeps: int) -> None:
-        """Start an episode: copy the model (the planner's own), take this episode's cost."""
+        """Start an episode: copy the model (the planner's own), take this episode's cost.
+
+        Raises:
+            ValueError: if the cost reads sensors, which iLQG's derivatives do not carry.
+        """
+        check_cost(self, type(cost))
         self.dynamics = MujocoDynamics(copy.copy(physics.model.ptr), n_substeps)
         self.cost, self.controls, self.fresh = cost, np.zeros((self.horizon, self.dynamics.nu)), True
 
@@ -105,6 +112,7 @@ class MPPIPlanner:
     """
 
     name = "mppi"
+    reads_sensors = True  # its rollouts record them
 
     def __init__(self, horizon: int = 80, samples: int = 256, noise_std: float = 0.3, temperature: float = 0.1,
                  iterations: int = 1, seed: int = 0) -> None:
@@ -135,11 +143,17 @@ class MPPIPlanner:
                                  self.dynamics.control_high)
             candidates[0] = self.controls  # the current plan is always among the candidates
             per_substep = np.repeat(candidates, self.n_substeps, axis=1)
-            states, _ = rollout.rollout(self.model, self.data, state[None], per_substep)
+            states, sensors = rollout.rollout(self.model, self.data, state[None], per_substep)
             # The state after each control step; the layout is [time, qpos, qvel, act, ...].
             after = states[:, self.n_substeps - 1::self.n_substeps, 1:1 + nx]
             before = np.concatenate([np.broadcast_to(x0, (self.samples, 1, nx)), after[:, :-1]], axis=1)
-            costs = self.cost.running(before, candidates).sum(1) + self.cost.final(after[:, -1])
+            if getattr(self.cost, "uses_sensors", False):
+                # A step's sensor values are those of the state it starts from (mj_step computes them
+                # before it integrates): the first substep of each control step holds those of `before`.
+                running = self.cost.running(before, candidates, sensors[:, ::self.n_substeps])
+            else:
+                running = self.cost.running(before, candidates)
+            costs = running.sum(1) + self.cost.final(after[:, -1])
             # The temperature scales with the costs' spread among the better half, so one catastrophic
             # sample (a fallen pole) does not flatten the weights of all the others.
             spread = max(np.median(costs) - costs.min(), 1e-12)
@@ -148,6 +162,17 @@ class MPPIPlanner:
         action = self.controls[0].copy()
         self.controls = np.concatenate([self.controls[1:], self.controls[-1:]])  # warm start
         return action
+
+
+def check_cost(planner, cost_type: type) -> None:
+    """Refuse a cost that reads MuJoCo sensors for a planner that cannot supply them.
+
+    Raises:
+        ValueError: naming the cost and the planner that can use it.
+    """
+    if getattr(cost_type, "uses_sensors", False) and not planner.reads_sensors:
+        raise ValueError(f"{cost_type.__name__} reads MuJoCo sensors, which {planner.name} cannot "
+                         "differentiate: use planner=mppi for this task")
 
 
 def dm_control_env(env):
@@ -255,6 +280,7 @@ def measure_planner(overrides: list[str], chosen: bool, episodes: int) -> dict:
     planner = instantiate(OmegaConf.create(settings))
     if cfg.task_name not in COSTS:
         raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+    check_cost(planner, COSTS[cfg.task_name])  # before the environment is built
     torch.set_num_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)
@@ -270,20 +296,30 @@ def measure_planner(overrides: list[str], chosen: bool, episodes: int) -> dict:
             "seed": int(cfg.seed)}
 
 
-def measure_all(overrides: list[str], episodes: int, command: str, out: Path = DEFAULT_OUT) -> dict:
-    """Measure every task that has a cost, each with its own planner, and write the document to ``out``.
+def measure_all(overrides: list[str], episodes: int, command: str, out: Path = DEFAULT_OUT,
+                tasks: list[str] | None = None) -> dict:
+    """Measure every task that has a cost (or ``tasks``), each with its own planner, into the document ``out``.
+
+    The document is written after each task, so a stopped measurement keeps the tasks it finished; the
+    entries of tasks not measured this time stay as they were. Each entry records its own command, date
+    and software versions.
 
     Returns:
-        ``{"command", "date", "episodes", "versions", "tasks": {task: {...}}}``, each task's entry as
-        :func:`measure_planner` gives it.
+        ``{"tasks": {task: {...}}}``, each task's entry as :func:`measure_planner` gives it, plus ``command``,
+        ``date`` and ``versions``.
     """
-    tasks = {}
-    for task in sorted(COSTS):
-        tasks[task] = measure_planner([f"+task={task}", *overrides], False, episodes)
-        print(_report(tasks[task]), flush=True)
-    document = {"command": command, "date": datetime.date.today().isoformat(), "episodes": episodes,
-                "versions": software_versions(), "tasks": tasks}
-    out.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    unknown = sorted(set(tasks or []) - set(COSTS))
+    if unknown:
+        raise ValueError(f"no planner cost for task {unknown[0]!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+    document = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
+    entries = {t: e for t, e in document.get("tasks", {}).items() if t in COSTS}
+    for task in tasks or sorted(COSTS):
+        entry = measure_planner([f"+task={task}", *overrides], False, episodes)
+        entries[task] = {**entry, "command": command, "date": datetime.date.today().isoformat(),
+                         "versions": software_versions()}
+        print(_report(entry), flush=True)
+        document = {"tasks": dict(sorted(entries.items()))}
+        out.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     return document
 
 
@@ -301,12 +337,13 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if "--all" in argv:
             out = Path(next((a.split("=", 1)[1] for a in argv if a.startswith("--out=")), DEFAULT_OUT))
-            rest = [a for a in argv if a != "--all" and not a.startswith("--out=")]
+            only = next((a.split("=", 1)[1].split(",") for a in argv if a.startswith("--tasks=")), None)
+            rest = [a for a in argv if a != "--all" and not a.startswith(("--out=", "--tasks="))]
             if any(a.lstrip("+").startswith(("task=", "planner=")) for a in rest):
                 raise ValueError("--all measures every task with its own planner; drop +task= and planner=")
             episodes, overrides, _ = _parse(rest)
             command = shlex.join(["python", "-m", "ddpg_trl.baselines.planner", *argv])
-            measure_all(overrides, episodes, command, out)
+            measure_all(overrides, episodes, command, out, only)
             print(f"wrote {out}")
             return
         episodes, overrides, chosen = _parse(argv)
