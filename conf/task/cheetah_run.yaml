@@ -8,6 +8,3 @@ pixels:
   action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)
 task_planner:        # python -m ddpg_trl.baselines.planner: this task's planner and settings (docs/baselines.md)
   default: mppi
-  mppi:
-    horizon: 40      # 0.4 s; 128 samples keep an episode near 4 minutes on one core
-    samples: 128
