@@ -164,6 +164,17 @@ class MPPIPlanner:
         return action
 
 
+def require_costs(tasks: list[str]) -> None:
+    """Refuse tasks that have no cost.
+
+    Raises:
+        ValueError: naming the first such task and the tasks that have a cost.
+    """
+    missing = [task for task in tasks if task not in COSTS]
+    if missing:
+        raise ValueError(f"no planner cost for task {missing[0]!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+
+
 def check_cost(planner, cost_type: type) -> None:
     """Refuse a cost that reads MuJoCo sensors for a planner that cannot supply them.
 
@@ -278,8 +289,7 @@ def measure_planner(overrides: list[str], chosen: bool, episodes: int) -> dict:
     cfg = _compose(overrides, chosen)
     settings = planner_settings(cfg, overrides)
     planner = instantiate(OmegaConf.create(settings))
-    if cfg.task_name not in COSTS:
-        raise ValueError(f"no planner cost for task {cfg.task_name!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+    require_costs([cfg.task_name])
     check_cost(planner, COSTS[cfg.task_name])  # before the environment is built
     torch.set_num_threads(cfg.threads)
     seed_everything(cfg.seed)
@@ -305,12 +315,10 @@ def measure_all(overrides: list[str], episodes: int, command: str, out: Path = D
     and software versions.
 
     Returns:
-        ``{"tasks": {task: {...}}}``, each task's entry as :func:`measure_planner` gives it, plus ``command``,
-        ``date`` and ``versions``.
+        ``{"tasks": {task: {...}}}``, each task's entry as :func:`measure_planner` gives it plus its
+        ``command``, ``date`` and ``versions``.
     """
-    unknown = sorted(set(tasks or []) - set(COSTS))
-    if unknown:
-        raise ValueError(f"no planner cost for task {unknown[0]!r} yet; tasks with one: {', '.join(sorted(COSTS))}")
+    require_costs(tasks or [])  # before any task is measured
     document = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
     entries = {t: e for t, e in document.get("tasks", {}).items() if t in COSTS}
     for task in tasks or sorted(COSTS):
