@@ -2,7 +2,7 @@
 
 Preset runs are `python -m ddpg_trl.train +task=TASK seed=S resume=auto` in fixed run directories and reference
 runs keep a checkpoint, so a stopped benchmark continues where it stopped when run again, and a larger
-`--frames` trains the same runs further. `preset_joint` is the preset with `trainer.update_order=joint`. Runs go
+`--frames` trains the same runs further. `preset_joint` is the preset with `learner.update_order=joint`. Runs go
 in parallel, one torch thread each, to `benchmarks/runs/paper_preset/{preset,preset_joint,reference}/TASK_seedS`. Results accumulate per task in
 `benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
 largest train-mode mean Q, the random policy's return, and the goals of each task.
@@ -36,7 +36,7 @@ REFERENCE_FLAGS = ["--target-mode", "train", "--wd-form", "decoupled", "--ou-dt"
 
 # The preset as shipped, and with its update in one pass (the actor's gradient through the critic before the
 # critic's step: the order of the preset's runs before the sequential update became its default).
-PRESET_OVERRIDES = {"preset": [], "preset_joint": ["trainer.update_order=joint"]}
+PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 

@@ -26,7 +26,27 @@ checkpoint_every: 50_000
 device: cpu
 threads: 1
 progress: true
+checkpoint_keep: 3       # checkpoint files kept, newest first (0: every one)
 run_dir: ${hydra:runtime.output_dir}
+
+# The update (ddpg_trl/learner.py): losses, optimisers, learning-rate schedule, target update.
+learner:
+  _target_: ddpg_trl.learner.DDPGLearner
+  _partial_: true
+  update_order: sequential  # critic step, then the actor's loss through the updated critic (paper); joint: one pass, both through the critic before its step
+  final_lr_scale: ${oc.select:optim.final_lr_scale,1.0}  # an optim group of your own may leave it out
+  total_frames: ${total_frames}
+  init_random_frames: ${init_random_frames}
+  compile: false           # torch.compile the loss's forward and backward passes
+
+# The test episodes (ddpg_trl/evaluation.py).
+evaluator:
+  _target_: ddpg_trl.evaluation.Evaluator
+  _partial_: true
+  episodes: ${eval_episodes}
+  gamma: ${loss.gamma}     # discount of the observed returns the critic's estimates are compared with
+  video_every: 0           # record a test episode every N evaluations to run_dir/videos (0: never)
+  video_size: 128          # dm_control video frames are video_size x video_size
 
 hydra:
   run:

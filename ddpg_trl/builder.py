@@ -14,9 +14,12 @@ node               called with
 ``loss``           ``actor_network=``, ``value_network=``
 ``target_update``  ``loss_module=`` (``null``: no target update, for a loss without targets)
 ``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
-``collector``      ``create_env_fn=``, ``policy=`` (actor followed by the exploration module)
+``collector``      ``create_env_fn=`` (the training env), ``policy=`` (actor followed by the exploration module)
+``learner``        ``actor=``, ``critic=``, ``loss=``, ``target_update=``, ``actor_optimizer=``, ``critic_optimizer=``
+``evaluator``      ``env=`` (the evaluation env), ``actor=``, ``critic=``, ``metrics=``, ``run_dir=``
 ``logger``         nothing (a complete node, or empty for no logger)
-``trainer``        every component above, ``metrics=``, ``run_dir=``, ``config=``
+``trainer``        ``collector=``, ``buffer=``, ``learner=``, ``exploration=``, ``evaluator=``, ``run_state=``,
+                   ``metrics=``
 =================  ==========================================================================
 """
 
@@ -34,6 +37,7 @@ from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
 from ddpg_trl.nstep import NStepReturns
 from ddpg_trl.pixel_env import PIXELS_KEY
+from ddpg_trl.run_state import RunState
 from ddpg_trl.trainer import DDPGTrainer
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes never replay the training env's random stream
@@ -108,8 +112,10 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
     target_update = instantiate(cfg.target_update)(loss_module=loss) if cfg.target_update else None
     decay_all = cfg.optim.decay_biases_and_norms
-    actor_optimizer = instantiate(cfg.optim.actor)(params=parameter_groups(actor, decay_all))
-    critic_optimizer = instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all))
+    learner = instantiate(cfg.learner)(
+        actor=actor, critic=critic, loss=loss, target_update=target_update,
+        actor_optimizer=instantiate(cfg.optim.actor)(params=parameter_groups(actor, decay_all)),
+        critic_optimizer=instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all)))
 
     buffer = instantiate(cfg.buffer)
     if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n
@@ -118,12 +124,13 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
 
     logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None
     metrics = MetricsWriter(run_dir, logger)
-    return instantiate(cfg.trainer)(
-        collector=collector, buffer=buffer, actor=actor, critic=critic, exploration=exploration,
-        loss=loss, target_update=target_update, actor_optimizer=actor_optimizer,
-        critic_optimizer=critic_optimizer, eval_env=eval_env, metrics=metrics, run_dir=run_dir,
-        config=_config_source(cfg, run_dir),
-    )
+    evaluator = instantiate(cfg.evaluator)(env=eval_env, actor=actor, critic=critic, metrics=metrics,
+                                           run_dir=run_dir)
+    run_state = RunState(run_dir=run_dir, config=_config_source(cfg, run_dir), learner=learner,
+                         exploration=exploration, loop=None, buffer=buffer, collector=collector,
+                         train_env=train_env, eval_env=eval_env, keep=cfg.checkpoint_keep)
+    return instantiate(cfg.trainer)(collector=collector, buffer=buffer, learner=learner, exploration=exploration,
+                                    evaluator=evaluator, run_state=run_state, metrics=metrics)
 
 
 def _config_source(cfg: DictConfig, run_dir: Path) -> dict:

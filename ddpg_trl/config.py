@@ -58,6 +58,7 @@ class TrainConfig:
     eval_every: int = 10_000  # frames between evaluations
     eval_episodes: int = 5  # deterministic episodes per evaluation
     checkpoint_every: int = 50_000  # frames between checkpoints (one is always written at the end)
+    checkpoint_keep: int = 3  # checkpoint files kept, newest first (0: every one)
     device: str = "cpu"
     threads: int = 1  # torch intra-op threads; on small CPUs, 1 avoids collector/learner contention
     progress: bool = True  # show a progress bar
@@ -72,6 +73,8 @@ class TrainConfig:
     optim: Any = field(default_factory=dict)
     collector: Any = field(default_factory=dict)
     trainer: Any = field(default_factory=dict)
+    learner: Any = field(default_factory=dict)
+    evaluator: Any = field(default_factory=dict)
     logger: Any = None
     pixels: TaskPixels = field(default_factory=TaskPixels)
     planner: Any = None  # set only by python -m ddpg_trl.baselines.planner (conf/planner/NAME.yaml)
@@ -122,6 +125,7 @@ def validate(cfg) -> None:
         (cfg.eval_every > 0, "eval_every must be positive"),
         (cfg.eval_episodes > 0, "eval_episodes must be positive"),
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
+        (cfg.checkpoint_keep >= 0, f"checkpoint_keep must be >= 0 (0 keeps every checkpoint), got {cfg.checkpoint_keep}"),
         (cfg.threads > 0, "threads must be positive"),
         (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]
@@ -146,10 +150,10 @@ def validate(cfg) -> None:
     if statistics is not None:
         checks.append((statistics in ("batch", "running"),
                        f"loss.target_statistics must be one of batch, running, got {statistics!r}"))
-    order = OmegaConf.select(cfg, "trainer.update_order")
+    order = OmegaConf.select(cfg, "learner.update_order")
     if order is not None:
         checks.append((order in ("sequential", "joint"),
-                       f"trainer.update_order must be one of sequential, joint, got {order!r}"))
+                       f"learner.update_order must be one of sequential, joint, got {order!r}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
         from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set
@@ -158,7 +162,7 @@ def validate(cfg) -> None:
             discounted_bounds(list(bounds), gamma)
         except ValueError as err:
             checks.append((False, str(err)))
-    for key in ("optim.final_lr_scale", "trainer.final_lr_scale"):  # the trainer's may be set on its own
+    for key in ("optim.final_lr_scale", "learner.final_lr_scale"):  # the learner's may be set on its own
         scale = OmegaConf.select(cfg, key)
         if scale is not None:
             checks.append((0 <= scale <= 1, f"{key} must lie in [0, 1], got {scale}"))

@@ -56,11 +56,14 @@ def evaluate_checkpoint(path: str, episodes: int = 10, seed: int = 12345) -> dic
     file = find_checkpoint(path)
     state = load_checkpoint(file)
     cfg = OmegaConf.create(state["config"])
+    if not torch.cuda.is_available():  # a GPU run's checkpoint evaluates on a machine without one
+        cfg.device = "cpu"
     seed_everything(seed)
     env = instantiate(cfg.env)(seed=seed)
     actor, _ = build_networks(cfg, env)
+    actor.to(env.device)  # where the env puts its observations
     try:
-        actor.load_state_dict(state["actor"])
+        actor.load_state_dict(state["learner"]["actor"])
     except RuntimeError as err:
         raise CheckpointError(f"checkpoint {str(file)!r} does not match the network its config describes: "
                               f"{str(err).splitlines()[0]}") from err

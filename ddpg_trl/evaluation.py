@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torch import nn
@@ -11,6 +13,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from ddpg_trl.loss import module_mode
+from ddpg_trl.video import frame_recorder, write_mp4
 
 
 @torch.no_grad()
@@ -74,3 +77,57 @@ def q_calibration(rollouts: list[TensorDictBase], critic: nn.Module,
                 to_go[t] = running
             observed.append(to_go.float())
     return torch.cat(estimates), torch.cat(observed)
+
+
+class Evaluator:
+    """The periodic evaluation of a run: test episodes, the critic's calibration on them, and a video of the
+    first episode on every ``video_every``-th evaluation.
+
+    Args:
+        env: the evaluation environment.
+        actor: the deterministic policy mu(s).
+        critic: the critic whose estimates on the test episodes are compared with the observed returns.
+        metrics: where the results go (``eval/return_mean``, ``eval/return_std``, ``eval/q_mean``,
+            ``eval/observed_return_mean``, and the per-step pairs in ``q_calibration.jsonl``).
+        run_dir: videos go to ``run_dir/videos/eval_<frames>.mp4``.
+        episodes: test episodes per evaluation.
+        gamma: discount of the observed returns.
+        video_every: record on every ``video_every``-th evaluation, the first one included (0: never).
+        video_size: height and width of dm_control video frames.
+
+    Example:
+        >>> evaluator = Evaluator(env=eval_env, actor=actor, critic=critic, metrics=metrics,  # doctest: +SKIP
+        ...                       run_dir="runs/x", episodes=5)
+        >>> evaluator(frames=10_000)["eval/return_mean"]                                       # doctest: +SKIP
+        74.9
+    """
+
+    def __init__(self, *, env: EnvBase, actor: nn.Module, critic: nn.Module, metrics, run_dir, episodes: int = 5,
+                 gamma: float = 0.99, video_every: int = 0, video_size: int = 128) -> None:
+        self.env, self.actor, self.critic, self.metrics = env, actor, critic, metrics
+        self.run_dir, self.episodes, self.gamma = Path(run_dir), episodes, gamma
+        self.video_every, self.video_size = video_every, video_size
+        self.evaluations = 0
+
+    def __call__(self, frames: int) -> dict[str, float]:
+        """Run the test episodes now and log their results at ``frames``."""
+        pictures: list = []  # the first episode's pictures, on evaluations that record a video
+        video = self.video_every > 0 and self.evaluations % self.video_every == 0
+        on_step = frame_recorder(self.env, pictures, self.video_size) if video else None
+        rollouts = run_test_episodes(self.env, self.actor, self.episodes, on_step=on_step)
+        self.evaluations += 1
+        if pictures:
+            self.metrics.log_video(write_mp4(self.run_dir / "videos" / f"eval_{frames:09d}.mp4", pictures), frames)
+        returns = [r["next", "reward"].sum().item() for r in rollouts]
+        q, observed = q_calibration(rollouts, self.critic, self.gamma)
+        result = {"eval/return_mean": float(np.mean(returns)), "eval/return_std": float(np.std(returns)),
+                  "eval/q_mean": q.mean().item(), "eval/observed_return_mean": observed.mean().item()}
+        self.metrics.log(result, frames)
+        self.metrics.log_calibration(q, observed, frames)
+        return result
+
+    def state_dict(self) -> dict[str, int]:
+        return {"evaluations": self.evaluations}
+
+    def load_state_dict(self, state: dict[str, int]) -> None:
+        self.evaluations = state["evaluations"]

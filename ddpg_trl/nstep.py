@@ -33,6 +33,9 @@ class NStepReturns(MultiStepTransform):
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # A copy under a key MultiStepTransform treats as an observation, so it moves with ("next", obs).
+        if self._buffer is not None and tensordict.device is not None and self._buffer.device != tensordict.device:
+            # Restored from a checkpoint on the CPU; the collector's batches may live on a GPU.
+            self._buffer = self._buffer.to(tensordict.device)
         tensordict.set(("next", _END_TERMINATED), tensordict.get(("next", "terminated")).clone())
         out = super()._inv_call(tensordict)
         if out is not None:

@@ -78,9 +78,10 @@ class ReplayJournal:
                              f"the buffer had after {written} writes")
         if not chunks:
             return
-        buffer._writer.load_state_dict({"_cursor": chunks[0][0] % capacity, "_write_count": chunks[0][0]})
+        buffer.writer.load_state_dict({"_cursor": chunks[0][0] % capacity, "_write_count": chunks[0][0]})
         for start, end, path in chunks:
-            chunk = torch.load(path, weights_only=True)
+            # On the CPU whatever device wrote it: the storage puts the rows where it keeps them.
+            chunk = torch.load(path, map_location="cpu", weights_only=True)
             positions = torch.arange(start, end) % capacity
             # Straight into the storage: the rows were saved as stored, after the buffer's extend-time
             # transforms (n-step returns), which must not run on them twice.
@@ -88,7 +89,7 @@ class ReplayJournal:
                 buffer.storage.import_rows(positions, chunk)
             else:
                 buffer.storage.set(positions, TensorDict(chunk, batch_size=[end - start]))
-            buffer._writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
+            buffer.writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
 
     def _chunks(self) -> list[tuple[int, int, Path]]:
         if not self.directory.is_dir():
@@ -101,8 +102,7 @@ class ReplayJournal:
 
 
 def _multi_step(buffer: ReplayBuffer) -> MultiStepTransform | None:
-    transform = getattr(buffer, "_transform", None)
-    for t in (transform or ()):
+    for t in buffer.transform:
         if isinstance(t, MultiStepTransform):
             return t
     return None
@@ -115,6 +115,8 @@ def pending_state(buffer: ReplayBuffer) -> dict | None:
     across the restart differently.
     """
     multi_step = _multi_step(buffer)
+    # MultiStepTransform keeps them in a private field (TorchRL has no accessor and leaves them out of its
+    # state_dict); this module and nstep.py are the only places that read it.
     held = None if multi_step is None else multi_step._buffer
     return None if held is None else {"rows": held.to_dict(), "batch_size": list(held.batch_size)}
 

@@ -1,19 +1,12 @@
-"""What an exact resume needs beyond ``state_dict``s: random number generators and simulator states.
+"""The environments' simulator states, for an exact resume: MuJoCo's integration state and the episode
+counters and random generators of dm_control and Gymnasium MuJoCo envs.
 
 Everything here returns plain Python values and tensors, so checkpoints stay loadable with
-``torch.load(weights_only=True)``.
-
-Example:
-    >>> saved = rng_state()
-    >>> a = torch.rand(3)
-    >>> set_rng_state(saved)
-    >>> torch.equal(a, torch.rand(3))
-    True
+``torch.load(weights_only=True)``. (The process's random generators are TorchRL's ``GlobalRNGState``.)
 """
 
 from __future__ import annotations
 
-import random
 from typing import Any
 
 import mujoco
@@ -22,19 +15,6 @@ import torch
 from torchrl.envs import EnvBase, TransformedEnv
 
 from ddpg_trl.envs import unwrap_dm_env
-
-
-def rng_state() -> dict[str, Any]:
-    """The global torch, numpy and Python random states."""
-    return {"torch": torch.get_rng_state(), "numpy": _numpy_state(np.random.get_state()),
-            "python": random.getstate()}
-
-
-def set_rng_state(state: dict[str, Any]) -> None:
-    """Restore what :func:`rng_state` returned."""
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(_numpy_tuple(state["numpy"]))
-    random.setstate(_as_tuples(state["python"]))
 
 
 def env_state(env: EnvBase) -> dict[str, Any] | None:
@@ -116,6 +96,3 @@ def _numpy_tuple(state: dict[str, Any]) -> tuple:
     keys = state["keys"].numpy().astype(np.uint32)
     return state["name"], keys, state["pos"], state["has_gauss"], state["cached"]
 
-
-def _as_tuples(value):
-    return tuple(_as_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value

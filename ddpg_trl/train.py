@@ -7,6 +7,7 @@ launchers that requeue jobs) continues the run directory when it holds a checkpo
 
 from __future__ import annotations
 
+import copy
 import shutil
 import sys
 from pathlib import Path
@@ -32,7 +33,11 @@ from ddpg_trl.versions import record_versions
 RESUME_OVERRIDABLE = ("total_frames", "progress", "threads")  # what may change when a run continues
 NOT_TRAINING = ("task_planner", "planner")  # keys training never reads: a run continues whatever they are
 # Defaults that changed after runs were made with the old ones: such a run continues with the old value.
-CHANGED_DEFAULTS = {"trainer.update_order": "joint"}
+CHANGED_DEFAULTS = {"learner.update_order": "joint"}
+# Keys that moved when the learner and the evaluator left the trainer: an older run's values move with them.
+MOVED_KEYS = {"trainer.update_order": "learner.update_order", "trainer.final_lr_scale": "learner.final_lr_scale",
+              "trainer.video_every": "evaluator.video_every", "trainer.video_size": "evaluator.video_size",
+              "trainer.eval_episodes": None}
 RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holding these holds a run
 
 
@@ -78,11 +83,7 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False, state: di
     if not (run_dir / "config.yaml").is_file():
         raise CheckpointError(f"{str(run_dir)!r} holds no config.yaml: it is not a ddpg_trl run directory")
     state = state if state is not None else load_checkpoint(file)
-    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), state["config"])
-    saved = OmegaConf.create(state["config"])
-    for key, old in CHANGED_DEFAULTS.items():
-        if OmegaConf.select(saved, key) is None:
-            OmegaConf.update(cfg, key, old)
+    cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), upgrade_config(state["config"]))
     _check_same_run(cfg, OmegaConf.load(run_dir / "config.yaml"), file)
     cfg.run_dir = str(run_dir)  # the directory may have moved since the run started
     for override in overrides:
@@ -101,7 +102,7 @@ def resume(path: str, overrides: list[str], finished_ok: bool = False, state: di
                           "to train it further")
     trainer = build_trainer(cfg)
     try:
-        notes = trainer.load_state_dict(state)
+        notes = trainer.run_state.load_state_dict(state)
     except (RuntimeError, KeyError, ValueError) as err:
         raise CheckpointError(f"cannot resume from {str(file)!r}: {str(err).splitlines()[0]}") from err
     # Only once the checkpoint has loaded: drop what the stopped process logged after it.
@@ -122,7 +123,7 @@ def _auto_resume(cfg: DictConfig, run_dir: Path) -> float:
         state = load_checkpoint(run_dir)
     except CheckpointError as err:
         sys.exit(f"error: {err}")
-    saved = OmegaConf.create(state["config"])
+    saved = OmegaConf.create(upgrade_config(state["config"]))
     free = ("run_dir", "resume", *RESUME_OVERRIDABLE, *NOT_TRAINING)
     current = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
     changed = [k for k in _changed_keys(saved, current) if k.split(".")[0] not in free]
@@ -131,6 +132,35 @@ def _auto_resume(cfg: DictConfig, run_dir: Path) -> float:
                  "command's; use another run directory for a different experiment")
     return _resume_or_exit(str(run_dir), [f"{k}={cfg[k]}" for k in RESUME_OVERRIDABLE], finished_ok=True,
                            state=state)
+
+
+def upgrade_config(saved: dict) -> dict:
+    """A checkpoint's config in today's layout: keys moved to their new nodes, nodes and keys added since
+    the run was made taken from today's defaults, except where the default changed (``CHANGED_DEFAULTS``).
+
+    Example:
+        >>> upgrade_config({"trainer": {"update_order": "joint"}})["learner"]["update_order"]
+        'joint'
+    """
+    saved = copy.deepcopy(saved)
+    defaults = OmegaConf.to_container(OmegaConf.load(config_dir() / "config.yaml"), resolve=False)
+    collector = saved.get("collector") or {}
+    if "learner" not in saved and collector.get("_target_") == "torchrl.collectors.Collector":
+        collector["_target_"] = "ddpg_trl.collector.ResumableCollector"  # the old default, which resumed exactly
+    for old, new in MOVED_KEYS.items():
+        node, leaf = old.split(".")
+        if leaf in saved.get(node, {}):
+            value = saved[node].pop(leaf)
+            if new is not None:
+                new_node, new_leaf = new.split(".")
+                saved.setdefault(new_node, copy.deepcopy(defaults[new_node]))[new_leaf] = value
+    for key, old_default in CHANGED_DEFAULTS.items():
+        node, leaf = key.split(".")
+        if leaf not in saved.get(node, {}):
+            saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = old_default
+    for key in ("learner", "evaluator", "checkpoint_keep"):
+        saved.setdefault(key, copy.deepcopy(defaults[key]))
+    return saved
 
 
 def _changed_keys(a, b, prefix: str = "") -> list[str]:
@@ -206,6 +236,10 @@ def main() -> None:
         _resume_or_exit(resume_args[-1].split("=", 1)[1], [a for a in argv if a not in resume_args])
         return
     check_task_argument(argv)
+    for arg in argv:  # a key that moved gets its new name, not Hydra's "not in struct"
+        key = arg.lstrip("+~").split("=", 1)[0]
+        if MOVED_KEYS.get(key):
+            sys.exit(f"error: {key} is now {MOVED_KEYS[key]}")
     for arg in argv:  # Hydra writes into an explicit run directory before the config is even checked
         if arg.startswith(("hydra.run.dir=", "run_dir=")) and "resume=auto" not in argv:
             try:

@@ -61,6 +61,6 @@ def build(tmp_path: Path, *overrides: str, task: str = "cartpole_swingup"):
 
 def fill(trainer, frames: int = 500):
     """Put ``frames`` random transitions in the trainer's buffer; return one sampled batch."""
-    env = trainer.eval_env
+    env = trainer.evaluator.env
     trainer.buffer.extend(env.rollout(frames, break_when_any_done=False))
     return trainer.buffer.sample()

@@ -10,15 +10,15 @@ from tests.conftest import build
 
 def test_observed_returns_are_discounted_rewards_to_go_and_q_is_the_critic(tmp_path):
     trainer = build(tmp_path, task="pendulum")
-    rollouts = run_test_episodes(trainer.eval_env, trainer.actor, episodes=2)
-    q, observed = q_calibration(rollouts, trainer.critic, gamma=0.9)
+    rollouts = run_test_episodes(trainer.evaluator.env, trainer.learner.actor, episodes=2)
+    q, observed = q_calibration(rollouts, trainer.learner.critic, gamma=0.9)
     rewards = rollouts[0]["next", "reward"].flatten()
     assert len(q) == len(observed) == sum(r.numel() for r in rollouts)
     for t in (0, 57, len(rewards) - 1):
         expected = sum(0.9 ** k * rewards[t + k].item() for k in range(len(rewards) - t))
         assert abs(observed[t].item() - expected) < 1e-3
     with torch.no_grad():
-        direct = trainer.critic.eval()(rollouts[1].select("observation", "action"))["state_action_value"]
+        direct = trainer.learner.critic.eval()(rollouts[1].select("observation", "action"))["state_action_value"]
     assert torch.allclose(q[len(rewards):], direct.flatten())
 
 

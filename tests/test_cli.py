@@ -38,8 +38,8 @@ def test_train_writes_config_metrics_and_checkpoints(trained_run):
     assert (ckpts / "frames_000000200.pt").is_file()  # checkpoint_every=200
     state = torch.load(ckpts / "latest.pt", weights_only=True)
     assert state["counters"]["frames"] == 300
-    assert {"actor", "critic", "loss", "actor_optimizer", "critic_optimizer"} <= set(state)
-    assert any(k.startswith("target_actor_network_params") for k in state["loss"])
+    assert {"actor", "critic", "loss", "actor_optimizer", "critic_optimizer"} <= set(state["learner"])
+    assert any(k.startswith("target_actor_network_params") for k in state["learner"]["loss"])
 
 
 def test_evaluate_prints_return_mean_and_std_as_json(trained_run, tmp_path):

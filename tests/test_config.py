@@ -25,20 +25,21 @@ def test_all_documented_tasks_are_shipped():
 @pytest.mark.parametrize("task", TASKS)
 def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     trainer = build(tmp_path, f"experiment={experiment}", task=task)
-    env = trainer.eval_env
+    env = trainer.evaluator.env
     td = env.reset()
     with torch.no_grad():
-        action = trainer.actor(td)["action"]
+        action = trainer.learner.actor(td)["action"]
     assert action.shape == env.action_spec.shape
     assert env.action_spec.is_in(action)
-    has_bn = any(isinstance(m, BatchNorm) for m in trainer.actor.modules())
+    has_bn = any(isinstance(m, BatchNorm) for m in trainer.learner.actor.modules())
     assert has_bn == (experiment == "paper")
-    has_ln = any(isinstance(m, torch.nn.LayerNorm) for m in [*trainer.actor.modules(), *trainer.critic.modules()])
+    has_ln = any(isinstance(m, torch.nn.LayerNorm) for m in [*trainer.learner.actor.modules(),
+                                                                *trainer.learner.critic.modules()])
     assert has_ln == (experiment in ("modern_ln", "modern_plus"))
-    reward_range = trainer.config["reward_range"]  # the task's own, as the run recorded it
+    reward_range = trainer.run_state.config["reward_range"]  # the task's own, as the run recorded it
     bounded = experiment == "modern_plus" and reward_range is not None
     expected = pytest.approx([r / (1 - 0.99) for r in reward_range]) if bounded else None
-    bounds = trainer.loss.value_estimator.target_bounds
+    bounds = trainer.learner.loss.value_estimator.target_bounds
     assert (None if bounds is None else list(bounds)) == expected
     assert trainer.buffer.batch_size == (64 if experiment == "paper" else 256)
 
@@ -124,14 +125,14 @@ def test_user_components_replace_ours_from_overrides(tmp_path):
                     f"hydra.searchpath=[file://{tmp_path / 'user_conf'}]", "exploration=constant",
                     "init_random_frames=0", "collector.frames_per_batch=20")
     assert type(trainer.exploration).__name__ == "ConstantNoise"
-    assert type(trainer.actor).__name__ == "_Seq"
+    assert type(trainer.learner.actor).__name__ == "_Seq"
     batch = next(iter(trainer.collector))
     with torch.no_grad():
-        mu = trainer.actor(batch.select("observation").clone())["action"]
+        mu = trainer.learner.actor(batch.select("observation").clone())["action"]
     assert torch.allclose(batch["action"], (mu + 0.25).clamp(-1, 1), atol=1e-6)
     trainer.exploration.step(20)
     assert trainer.exploration.frames == 20
-    metrics = trainer.update(fill(trainer))  # the loss and optimisers work with the user's actor
+    metrics = trainer.learner.update(fill(trainer))  # the loss and optimisers work with the user's actor
     assert set(metrics) >= {"loss/critic", "loss/actor"}
 
 

@@ -16,8 +16,8 @@ SMALL = ["network.hidden_sizes=[32,32]", "init_random_frames=0", "collector.fram
 def _collected_noise(trainer):
     """One collector batch, and the noise in it: the action taken minus mu(s)."""
     batch = next(iter(trainer.collector))
-    with torch.no_grad(), module_mode(False, trainer.actor), set_exploration_type(ExplorationType.DETERMINISTIC):
-        mu = trainer.actor(batch.select("observation").clone())["action"]
+    with torch.no_grad(), module_mode(False, trainer.learner.actor), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mu = trainer.learner.actor(batch.select("observation").clone())["action"]
     return batch, (batch["action"] - mu).squeeze(-1).numpy()
 
 
@@ -49,11 +49,11 @@ def test_gaussian_noise_is_uncorrelated_with_the_configured_scale(tmp_path):
 def test_deterministic_mode_adds_no_noise(tmp_path, exploration):
     trainer = build(tmp_path, f"exploration={exploration}")
     policy = trainer.collector.policy
-    td = trainer.eval_env.reset()
+    td = trainer.evaluator.env.reset()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        assert torch.equal(policy(td.clone())["action"], trainer.actor(td.clone())["action"])
+        assert torch.equal(policy(td.clone())["action"], trainer.learner.actor(td.clone())["action"])
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        assert not torch.equal(policy(td.clone())["action"], trainer.actor(td.clone())["action"])
+        assert not torch.equal(policy(td.clone())["action"], trainer.learner.actor(td.clone())["action"])
 
 
 def test_noise_anneals_by_collected_frames(tmp_path):

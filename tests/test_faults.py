@@ -17,7 +17,7 @@ def test_a_diverging_run_stops_naming_the_loss_and_keeps_the_last_good_checkpoin
     proc = run_module("ddpg_trl.train", "+task=pendulum", "total_frames=300", "init_random_frames=100",
                       "checkpoint_every=50", "eval_every=1000", "eval_episodes=1", "progress=false",
                       "buffer.batch_size=16", "logger=none", "optim.critic.lr=1e30", "optim.actor.lr=1e30",
-                      f"trainer.update_order={order}", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+                      f"learner.update_order={order}", f"hydra.run.dir={run_dir}", cwd=tmp_path)
     assert proc.returncode == 1
     assert f"training diverged: {first_bad}(frame 100)" in proc.stderr, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr

@@ -16,9 +16,9 @@ def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path, statistics):
     trainer = build(tmp_path, f"loss.target_statistics={statistics}")
     batch = fill(trainer)
     batch["next", "terminated"][:8] = True  # no bootstrapping there
-    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    loss, actor, critic = trainer.learner.loss, trainer.learner.actor, trainer.learner.critic
     for _ in range(20):  # move the online running statistics away from the targets' initial 0 and 1
-        trainer.update(batch.clone())
+        trainer.learner.update(batch.clone())
     with module_mode(True, actor, critic):
         target = loss(batch.clone())["target_value"]
 
@@ -36,19 +36,19 @@ def test_td_target_is_r_plus_gamma_q_target_of_next_state(tmp_path, statistics):
 def test_reward_bounds_clamp_td_targets_to_the_attainable_discounted_returns(tmp_path):
     free = build(tmp_path / "free")
     clamped = build(tmp_path / "clamped", "loss.reward_bounds=[0,0.005]")  # targets within [0, 0.5]
-    clamped.loss.load_state_dict(free.loss.state_dict())  # same online and target weights
+    clamped.learner.loss.load_state_dict(free.learner.loss.state_dict())  # same online and target weights
     batch = fill(free)
     batch["next", "reward"] = torch.linspace(-2.0, 2.0, batch.shape[0]).unsqueeze(-1)
-    with module_mode(True, free.actor, free.critic, clamped.actor, clamped.critic):
-        unclamped = free.loss(batch.clone())["target_value"]
-        target = clamped.loss(batch.clone())["target_value"]
+    with module_mode(True, free.learner.actor, free.learner.critic, clamped.learner.actor, clamped.learner.critic):
+        unclamped = free.learner.loss(batch.clone())["target_value"]
+        target = clamped.learner.loss(batch.clone())["target_value"]
     assert unclamped.min() < 0 and unclamped.max() > 0.5  # targets beyond both bounds
     assert torch.allclose(target, unclamped.clamp(0.0, 0.005 / (1 - 0.99)))
 
 
 def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_path):
     trainer = build(tmp_path, "n_steps=3", "env.max_episode_steps=40")
-    env, gamma = trainer.eval_env, 0.99
+    env, gamma = trainer.evaluator.env, 0.99
     rollout = env.rollout(100, break_when_any_done=False)  # two whole episodes and the start of a third
     trainer.buffer.extend(rollout)
     assert len(trainer.buffer) == 97  # the last 3 wait for the rewards that complete their returns
@@ -62,7 +62,7 @@ def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_p
         assert torch.equal(stored["next", "observation"][t], rollout["next", "observation"][t + k - 1])
 
     batch = trainer.buffer.storage.get(torch.arange(64))
-    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    loss, actor, critic = trainer.learner.loss, trainer.learner.actor, trainer.learner.critic
     with module_mode(True, actor, critic):
         target = loss(batch.clone())["target_value"]
     with torch.no_grad(), loss.target_actor_network_params.to_module(actor), \
@@ -75,7 +75,7 @@ def test_n_step_targets_sum_discounted_rewards_and_bootstrap_n_steps_ahead(tmp_p
 
 def test_n_step_returns_that_reach_a_terminal_state_do_not_bootstrap(tmp_path):
     trainer = build(tmp_path, "n_steps=3", task="inverted_pendulum")
-    rollout = trainer.eval_env.rollout(200, break_when_any_done=False)  # a random policy falls within steps
+    rollout = trainer.evaluator.env.rollout(200, break_when_any_done=False)  # a random policy falls within steps
     trainer.buffer.extend(rollout)
     stored = trainer.buffer.storage.get(torch.arange(len(trainer.buffer)))
     terminal = rollout["next", "terminated"].squeeze(-1)
@@ -93,11 +93,11 @@ def test_n_step_returns_that_reach_a_terminal_state_do_not_bootstrap(tmp_path):
 def test_target_pass_never_updates_target_running_statistics(tmp_path, statistics):
     trainer = build(tmp_path, f"loss.target_statistics={statistics}")  # paper preset: batch norm on
     batch = fill(trainer)
-    loss = trainer.loss
+    loss = trainer.learner.loss
     target_before = {**_buffers(loss.target_actor_network_params), **_buffers(loss.target_value_network_params)}
     online_before = _buffers(loss.actor_network_params)
     assert target_before  # there is something to check
-    with module_mode(True, trainer.actor, trainer.critic):
+    with module_mode(True, trainer.learner.actor, trainer.learner.critic):
         loss(batch)
     target_after = {**_buffers(loss.target_actor_network_params), **_buffers(loss.target_value_network_params)}
     for key, value in target_before.items():
@@ -112,8 +112,8 @@ def test_only_the_running_target_pass_reads_the_targets_running_statistics(tmp_p
     # So with the preset's "batch" the soft update of the targets' batch-norm buffers cannot change learning.
     trainer = build(tmp_path, f"loss.target_statistics={statistics}")
     batch = fill(trainer)
-    loss = trainer.loss
-    with module_mode(True, trainer.actor, trainer.critic):
+    loss = trainer.learner.loss
+    with module_mode(True, trainer.learner.actor, trainer.learner.critic):
         before = loss(batch.clone())["target_value"]
         for params in (loss.target_actor_network_params, loss.target_value_network_params):
             for key, value in params.items(True, True):
@@ -125,21 +125,21 @@ def test_only_the_running_target_pass_reads_the_targets_running_statistics(tmp_p
 
 def test_acting_and_evaluation_leave_running_statistics_alone(tmp_path):
     trainer = build(tmp_path)
-    before = _buffers(trainer.loss.actor_network_params)
+    before = _buffers(trainer.learner.loss.actor_network_params)
     trainer.evaluate()
     next(iter(trainer.collector))
-    after = _buffers(trainer.loss.actor_network_params)
+    after = _buffers(trainer.learner.loss.actor_network_params)
     assert all(torch.equal(v, after[k]) for k, v in before.items())
-    assert not trainer.actor.training and not trainer.critic.training
+    assert not trainer.learner.actor.training and not trainer.learner.critic.training
 
 
 def test_actor_loss_does_not_reach_the_critic_and_critic_loss_does_not_reach_the_actor(tmp_path):
     trainer = build(tmp_path)
     batch = fill(trainer)
-    with module_mode(True, trainer.actor, trainer.critic):
-        out = trainer.loss(batch)
-    actor_params = list(trainer.actor.parameters())
-    critic_params = list(trainer.critic.parameters())
+    with module_mode(True, trainer.learner.actor, trainer.learner.critic):
+        out = trainer.learner.loss(batch)
+    actor_params = list(trainer.learner.actor.parameters())
+    critic_params = list(trainer.learner.critic.parameters())
     from_actor_loss = torch.autograd.grad(out["loss_actor"], critic_params + actor_params, allow_unused=True,
                                           retain_graph=True)
     assert all(g is None or not g.any() for g in from_actor_loss[: len(critic_params)])
@@ -153,10 +153,10 @@ def test_actor_loss_does_not_reach_the_critic_and_critic_loss_does_not_reach_the
 def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau):
     trainer = build(tmp_path, f"experiment={experiment}")
     batch = fill(trainer)
-    loss = trainer.loss
+    loss = trainer.learner.loss
     online_before = loss.value_network_params.detach().clone()
     target_before = loss.target_value_network_params.clone()
-    trainer.update(batch)
+    trainer.learner.update(batch)
     online_after = loss.value_network_params.detach()
     target_after = loss.target_value_network_params
     # weights and batch-norm statistics alike (integer counters are copied)
@@ -171,7 +171,7 @@ def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau):
 
 def test_update_reports_finite_losses(tmp_path):
     trainer = build(tmp_path)
-    metrics = trainer.update(fill(trainer))
+    metrics = trainer.learner.update(fill(trainer))
     assert set(metrics) == {"loss/critic", "loss/actor", "train/q_mean"}
     assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
 
@@ -182,9 +182,9 @@ def test_learning_rates_fall_linearly_to_final_lr_scale_by_total_frames(tmp_path
     batch = fill(trainer)
     rates = {}
     for frames in (200, 600, 1000, 3000):  # start of learning, halfway, the end, past the end (extended run)
-        trainer.frames = frames
-        trainer.update(batch)
-        rates[frames] = [g["lr"] for opt in (trainer.actor_optimizer, trainer.critic_optimizer)
+        trainer.learner.set_frames(frames)
+        trainer.learner.update(batch)
+        rates[frames] = [g["lr"] for opt in (trainer.learner.actor_optimizer, trainer.learner.critic_optimizer)
                          for g in opt.param_groups]
     assert rates[200] == pytest.approx([3e-4] * len(rates[200]))
     assert rates[600] == pytest.approx([3e-4 * 0.55] * len(rates[200]))
@@ -194,13 +194,13 @@ def test_learning_rates_fall_linearly_to_final_lr_scale_by_total_frames(tmp_path
 def test_a_learning_rate_scaled_to_zero_stops_learning(tmp_path):
     trainer = build(tmp_path, "total_frames=1000", "init_random_frames=200", "optim.final_lr_scale=0")
     batch = fill(trainer)
-    trainer.frames = 1000
-    before = [p.clone() for p in trainer.actor.parameters()]
-    trainer.update(batch)
-    assert all(torch.equal(a, b) for a, b in zip(before, trainer.actor.parameters()))
-    trainer.frames = 600
-    trainer.update(batch)
-    assert not all(torch.equal(a, b) for a, b in zip(before, trainer.actor.parameters()))
+    trainer.learner.set_frames(1000)
+    before = [p.clone() for p in trainer.learner.actor.parameters()]
+    trainer.learner.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(before, trainer.learner.actor.parameters()))
+    trainer.learner.set_frames(600)
+    trainer.learner.update(batch)
+    assert not all(torch.equal(a, b) for a, b in zip(before, trainer.learner.actor.parameters()))
 
 
 def test_batch_statistics_normalise_by_the_batch_and_record_nothing():
@@ -222,12 +222,12 @@ def test_an_unknown_target_statistics_value_is_refused(tmp_path):
 
 def test_critic_weight_decay_falls_on_weight_matrices_only(tmp_path):
     trainer = build(tmp_path)  # paper: weight decay 1e-2 on the critic, none on the actor
-    decayed, free = trainer.critic_optimizer.param_groups
+    decayed, free = trainer.learner.critic_optimizer.param_groups
     assert decayed["weight_decay"] == 1e-2 and free["weight_decay"] == 0.0
     assert all(p.dim() == 2 for p in decayed["params"]) and all(p.dim() == 1 for p in free["params"])
-    assert len(decayed["params"]) + len(free["params"]) == len(list(trainer.critic.parameters()))
-    assert all(g["weight_decay"] == 0.0 for g in trainer.actor_optimizer.param_groups)
-    everything = build(tmp_path / "all", "optim.decay_biases_and_norms=true").critic_optimizer.param_groups
+    assert len(decayed["params"]) + len(free["params"]) == len(list(trainer.learner.critic.parameters()))
+    assert all(g["weight_decay"] == 0.0 for g in trainer.learner.actor_optimizer.param_groups)
+    everything = build(tmp_path / "all", "optim.decay_biases_and_norms=true").learner.critic_optimizer.param_groups
     assert len(everything) == 1 and everything[0]["weight_decay"] == 1e-2
 
 
@@ -236,28 +236,28 @@ def test_critic_weight_decay_is_decoupled_from_adams_moments(tmp_path):
     # and leaves the biases alone; an L2 term through Adam would instead be normalised into a full lr-sized
     # step towards zero.
     trainer = build(tmp_path)
-    optimizer = trainer.critic_optimizer
+    optimizer = trainer.learner.critic_optimizer
     decayed, free = optimizer.param_groups
     lr, wd = decayed["lr"], decayed["weight_decay"]
-    before = [p.detach().clone() for p in trainer.critic.parameters()]
-    for p in trainer.critic.parameters():
+    before = [p.detach().clone() for p in trainer.learner.critic.parameters()]
+    for p in trainer.learner.critic.parameters():
         p.grad = torch.zeros_like(p)
     optimizer.step()
     shrunk = {id(p) for p in decayed["params"]}
-    for old, p in zip(before, trainer.critic.parameters()):
+    for old, p in zip(before, trainer.learner.critic.parameters()):
         expected = old * (1 - lr * wd) if id(p) in shrunk else old
         assert torch.allclose(p.detach(), expected, rtol=0, atol=1e-9)
-    assert any(not torch.equal(old, p) for old, p in zip(before, trainer.critic.parameters()))
+    assert any(not torch.equal(old, p) for old, p in zip(before, trainer.learner.critic.parameters()))
 
 
 def test_no_target_net_ablation_bootstraps_from_the_online_networks(tmp_path):
     # Without batch norm, so the loss's own train-mode passes cannot shift what the target pass sees.
     trainer = build(tmp_path, "+ablation=no_target_net_no_batch_norm")
-    assert trainer.target_update is None
+    assert trainer.learner.target_update is None
     batch = fill(trainer)
-    loss, actor, critic = trainer.loss, trainer.actor, trainer.critic
+    loss, actor, critic = trainer.learner.loss, trainer.learner.actor, trainer.learner.critic
     for _ in range(3):  # the online networks move; the targets must move with them
-        trainer.update(batch.clone())
+        trainer.learner.update(batch.clone())
     with torch.no_grad(), module_mode(False, actor, critic):
         q_next = critic(actor(batch["next"].clone()))["state_action_value"]
     with module_mode(True, actor, critic):

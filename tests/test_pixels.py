@@ -262,17 +262,17 @@ def test_a_shared_encoder_is_the_critics_and_only_the_critic_loss_trains_it(tmp_
 
     trainer = build(tmp_path, "obs=pixels", "network.shared_encoder=true", "network.hidden_sizes=[16,16]",
                     "network.channels=[8,8,8]", "buffer.storage.max_size=100")
-    actor, critic = trainer.actor, trainer.critic
+    actor, critic = trainer.learner.actor, trainer.learner.critic
     encoder = critic.module.encoder
     assert not {id(p) for p in encoder.parameters()} & {id(p) for p in actor.parameters()}
     assert not any("encoder" in k for k in actor.state_dict())
-    td = trainer.eval_env.rollout(3, policy=actor)
+    td = trainer.evaluator.env.rollout(3, policy=actor)
     batch = td.clone()
     with torch.no_grad():
         before = actor(batch.clone())["action"]
         encoder.conv[0].weight.mul_(-1)  # the actor sees the critic's encoder change
     assert not torch.equal(actor(batch.clone())["action"], before)
-    out = trainer.loss(td.clone())
+    out = trainer.learner.loss(td.clone())
     out["loss_actor"].backward(retain_graph=True)
     assert all(p.grad is None or not p.grad.any() for p in encoder.parameters())
     out["loss_value"].backward()

@@ -50,11 +50,11 @@ def agents(request, tmp_path_factory):
     """The paper preset's trainer and a reference agent with the preset's open choices, same weights."""
     reference = _load("reference_ddpg")
     flags = _load("paper_preset").REFERENCE_FLAGS
-    trainer = build(tmp_path_factory.mktemp("preset"), f"trainer.update_order={request.param}")
+    trainer = build(tmp_path_factory.mktemp("preset"), f"learner.update_order={request.param}")
     args = reference.parser().parse_args(["--out", "unused", *flags, "--actor-step", ORDERS[request.param]])
     agent = reference.DDPG(reference.Env("cartpole_swingup", seed=0), args)
-    _copy_into(trainer.actor, agent.actor)
-    _copy_into(trainer.critic, agent.critic)
+    _copy_into(trainer.learner.actor, agent.actor)
+    _copy_into(trainer.learner.critic, agent.critic)
     agent.actor_target, agent.critic_target = copy.deepcopy(agent.actor), copy.deepcopy(agent.critic)
     return trainer, agent
 
@@ -65,17 +65,17 @@ def test_preset_update_equals_the_reference_update(agents):
     fill(trainer, 500)  # 500 steps of one episode: nothing terminates, both bootstrap every target
     for _ in range(3):
         batch = trainer.buffer.sample()
-        ours = trainer.update(batch)
+        ours = trainer.learner.update(batch)
         theirs = agent.update((batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
                                batch["next", "observation"]))
         assert ours["loss/critic"] == pytest.approx(theirs["loss/critic"], rel=1e-4)
         assert ours["loss/actor"] == pytest.approx(theirs["loss/actor"], rel=1e-4)
         assert ours["train/q_mean"] == pytest.approx(theirs["train/q_mean"], rel=1e-4, abs=1e-6)
 
-    loss = trainer.loss
+    loss = trainer.learner.loss
     pairs = {
-        "actor": (trainer.actor, agent.actor),
-        "critic": (trainer.critic, agent.critic),
+        "actor": (trainer.learner.actor, agent.actor),
+        "critic": (trainer.learner.critic, agent.critic),
         "target actor": (_target_copy(loss.target_actor_network_params, loss.actor_network), agent.actor_target),
         "target critic": (_target_copy(loss.target_value_network_params, loss.value_network), agent.critic_target),
     }

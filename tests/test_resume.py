@@ -132,7 +132,8 @@ import sys, torch
 from ddpg_trl.checkpoint import save_checkpoint
 big = torch.zeros(40_000_000)  # 160 MB: each write takes long enough to be killed inside it
 for frames in range(1, 1000):
-    save_checkpoint({"actor": {"w": big}, "config": {}, "counters": {"frames": frames}}, sys.argv[1], frames)
+    save_checkpoint({"format": 2, "learner": {"actor": {"w": big}}, "config": {}, "counters": {"frames": frames}},
+                    sys.argv[1], frames)
     print(frames, flush=True)
 """
 
@@ -147,11 +148,11 @@ def test_a_kill_inside_a_checkpoint_write_keeps_the_previous_checkpoint(tmp_path
     proc.wait()
     state = load_checkpoint(tmp_path)
     assert state["counters"]["frames"] in (1, 2)  # a whole checkpoint, never a partial one
-    assert state["actor"]["w"].numel() == 40_000_000
+    assert state["learner"]["actor"]["w"].numel() == 40_000_000
 
 
 def test_checkpoint_files_are_renamed_into_place(tmp_path):
-    save_checkpoint({"actor": {}, "config": {}, "counters": {"frames": 5}}, tmp_path, 5)
+    save_checkpoint({"format": 2, "learner": {}, "config": {}, "counters": {"frames": 5}}, tmp_path, 5)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames_000000005.pt", "latest.pt"]
     assert os.path.samefile(tmp_path / "latest.pt", tmp_path / "frames_000000005.pt")
     assert torch.load(tmp_path / "latest.pt", weights_only=True)["counters"]["frames"] == 5
@@ -190,7 +191,7 @@ def test_a_run_from_before_the_sequential_update_continues_with_the_joint_one(tm
     first = run_module("ddpg_trl.train", *ARGS, "total_frames=800", f"hydra.run.dir={run_dir}", cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
     assert "update_order: sequential" in (run_dir / "config.yaml").read_text()
-    _as_if_older(run_dir, "trainer.update_order")
+    _as_if_older(run_dir, "learner")  # the layout before the learner had its own node
     resumed = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=1200", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "update_order: joint" in (run_dir / "config.yaml").read_text()

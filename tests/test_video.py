@@ -24,7 +24,7 @@ def _train(tmp_path, name, *args):
 
 def test_every_kth_evaluation_is_recorded_and_recording_changes_nothing(tmp_path):
     plain = _train(tmp_path, "plain", "+task=cartpole_swingup")
-    recorded = _train(tmp_path, "recorded", "+task=cartpole_swingup", "trainer.video_every=2")
+    recorded = _train(tmp_path, "recorded", "+task=cartpole_swingup", "evaluator.video_every=2")
     # Evaluations at frames 0, 200, 300: the first and the third are recorded.
     assert sorted(p.name for p in (recorded / "videos").iterdir()) == ["eval_000000000.mp4", "eval_000000300.mp4"]
     frames = _decode(recorded / "videos" / "eval_000000300.mp4")
@@ -35,13 +35,13 @@ def test_every_kth_evaluation_is_recorded_and_recording_changes_nothing(tmp_path
 
 
 def test_gymnasium_mujoco_episodes_are_recorded(tmp_path):
-    run_dir = _train(tmp_path, "hopper", "+task=hopper", "trainer.video_every=1", "eval_every=300")
+    run_dir = _train(tmp_path, "hopper", "+task=hopper", "evaluator.video_every=1", "eval_every=300")
     frames = _decode(run_dir / "videos" / "eval_000000000.mp4")
     assert frames and np.std(frames[0]) > 5
 
 
 def test_videos_go_to_wandb(tmp_path):
-    run_dir = _train(tmp_path, "wandb", "+task=cartpole_swingup", "trainer.video_every=3", "logger=wandb")
+    run_dir = _train(tmp_path, "wandb", "+task=cartpole_swingup", "evaluator.video_every=3", "logger=wandb")
     uploaded = list((run_dir / "wandb").rglob("media/videos/**/*.mp4"))
     assert uploaded, sorted(str(p.relative_to(run_dir)) for p in (run_dir / "wandb").rglob("*"))[:30]
 

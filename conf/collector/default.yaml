@@ -1,5 +1,6 @@
-# TorchRL's Collector, in the training process.
-_target_: torchrl.collectors.Collector
+# TorchRL's Collector, in the training process, with its current step in its state_dict (exact resume).
+# Any TorchRL collector fits here (e.g. torchrl.collectors.Collector itself: a resume then starts a new episode).
+_target_: ddpg_trl.collector.ResumableCollector
 _partial_: true
 frames_per_batch: 10      # env steps per collector iteration; updates follow each batch (utd_ratio)
 total_frames: ${total_frames}

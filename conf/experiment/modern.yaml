@@ -21,5 +21,5 @@ optim:
     weight_decay: 0.0
 exploration:
   std: 0.1
-trainer:
+learner:
   update_order: joint  # the order these presets' committed results were measured with

@@ -34,5 +34,5 @@ optim:
     weight_decay: 0.0
 exploration:
   std: 0.2
-trainer:
+learner:
   update_order: joint  # the order these presets' committed results were measured with

@@ -1,0 +1,108 @@
+"""The trainer split into learner, evaluator and run state: checkpoints kept, any collector, older runs, compile."""
+
+from __future__ import annotations
+
+import io
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from ddpg_trl.checkpoint import load_checkpoint
+from ddpg_trl.metrics import read_metrics
+from tests.conftest import TINY, build, fill, run_module
+
+HERE = Path(__file__).resolve().parent
+
+
+def test_checkpoint_keep_leaves_the_newest_checkpoints_and_the_run_still_resumes(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=pendulum", *TINY, "total_frames=1000", "checkpoint_keep=2",
+                      "logger=none", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    files = sorted(p.name for p in (run_dir / "checkpoints").glob("frames_*.pt"))
+    assert files == ["frames_000000800.pt", "frames_000001000.pt"]
+    assert load_checkpoint(run_dir)["counters"]["frames"] == 1000  # latest.pt still points at the newest
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=1200", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(p.name for p in (run_dir / "checkpoints").glob("frames_*.pt")) == ["frames_000001000.pt",
+                                                                                   "frames_000001200.pt"]
+
+
+def test_torchrls_own_collector_trains_and_resumes_with_a_new_episode(tmp_path):
+    """A collector the package does not ship, used through TorchRL's public API only: the run trains and
+    checkpoints, and its resume says that the episode in progress could not be continued."""
+    run_dir = tmp_path / "run"
+    args = ["+task=cartpole_swingup", *TINY, "logger=none", "collector._target_=torchrl.collectors.Collector"]
+    proc = run_module("ddpg_trl.train", *args, f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "cannot be restored mid-episode: a new episode starts" in proc.stdout
+    assert read_metrics(run_dir)[-1]["frames"] == 500
+
+
+def test_the_default_collector_resumes_mid_episode_without_a_note(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", f"hydra.run.dir={run_dir}",
+                      cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    state = load_checkpoint(run_dir)
+    assert state["collector"]["current_step"]["observation"].shape[-1] == 5  # the step the run stopped on
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "new episode" not in proc.stdout
+
+
+def test_a_run_checkpointed_by_the_previous_release_resumes(tmp_path):
+    """``tests/data/format1_run`` was written by the release before the trainer split (the flat checkpoint
+    layout, ``trainer.update_order`` in the trainer's node): it continues, its update count and replay intact."""
+    run_dir = tmp_path / "format1_run"
+    shutil.copytree(HERE / "data" / "format1_run", run_dir)
+    shutil.copy(run_dir / "checkpoints" / "frames_000000400.pt", run_dir / "checkpoints" / "latest.pt")
+    old = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=True)
+    assert "actor" in old and "learner" not in old  # really the old layout
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=600", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resuming" in proc.stdout and "new episode" not in proc.stdout
+    new = load_checkpoint(run_dir)
+    assert new["counters"]["frames"] == 600
+    assert new["learner"]["updates"] == old["counters"]["updates"] + 200  # one update per frame, continued
+    assert new["counters"]["replay_written"] == 600
+    assert "update_order: sequential" in (run_dir / "config.yaml").read_text()  # the order it was made with
+
+
+def test_the_learner_updates_alone_and_its_state_round_trips(tmp_path):
+    """The update needs nothing of the loop: a batch in, the networks and targets stepped, losses out; and a
+    second learner given its state_dict makes the same next update."""
+    first, second = build(tmp_path / "a"), build(tmp_path / "b")
+    batch = fill(first)
+    first.learner.update(batch.clone())
+    saved = io.BytesIO()  # as a checkpoint does (an optimiser loaded from live state would share its moments)
+    torch.save(first.learner.state_dict(), saved)
+    saved.seek(0)
+    second.learner.load_state_dict(torch.load(saved, weights_only=True))
+    assert second.learner.updates == 1
+    a, b = first.learner.update(batch.clone()), second.learner.update(batch.clone())
+    assert a == b
+    for p, q in zip(first.learner.loss.parameters(), second.learner.loss.parameters()):
+        assert torch.equal(p, q)
+
+
+@pytest.mark.parametrize("order", ["sequential", "joint"])
+def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
+    eager = build(tmp_path / "eager", "experiment=modern", "network.hidden_sizes=[32,32]",
+                  f"learner.update_order={order}", task="pendulum")
+    compiled = build(tmp_path / "compiled", "experiment=modern", "network.hidden_sizes=[32,32]",
+                     f"learner.update_order={order}", "learner.compile=true", task="pendulum")
+    saved = io.BytesIO()
+    torch.save(eager.learner.state_dict(), saved)
+    saved.seek(0)
+    compiled.learner.load_state_dict(torch.load(saved, weights_only=True))
+    batch = fill(eager)
+    for _ in range(3):
+        a, b = eager.learner.update(batch.clone()), compiled.learner.update(batch.clone())
+        assert a == pytest.approx(b, rel=1e-4, abs=1e-6)
+    for p, q in zip(eager.learner.actor.parameters(), compiled.learner.actor.parameters()):
+        assert torch.allclose(p, q, atol=1e-5)
