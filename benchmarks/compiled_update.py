@@ -63,7 +63,12 @@ def main() -> None:
             compiled.learner.load_state_dict(torch.load(saved, weights_only=True))
             env = eager.evaluator.env
             eager.buffer.extend(env.rollout(5000, break_when_any_done=False))
-            batches = [eager.buffer.sample() for _ in range(args.updates)]
+            # Fresh batches for every pass: the loss writes its outputs into a batch, and a batch seen twice would
+            # have more keys than the compiled graph was made for (a recompilation the loop never meets).
+            def fresh():
+                return [eager.buffer.sample() for _ in range(args.updates)]
+
+            batches = fresh()
             start = time.perf_counter()
             first = compiled.learner.update(batches[0].clone())
             compile_s = time.perf_counter() - start
@@ -71,17 +76,18 @@ def main() -> None:
             agree = all(abs(first[k] - reference[k]) <= 1e-4 * max(1.0, abs(reference[k])) for k in reference)
             if not agree:
                 raise SystemExit(f"{preset}: compiled losses {first} differ from eager {reference}")
-            time_updates(compiled.learner, batches[:20])  # recompilations settle in the first updates
-            time_updates(eager.learner, batches[:20])
+            warm_s = time_updates(compiled.learner, fresh()) * args.updates / 1000  # untimed
+            time_updates(eager.learner, fresh())
             eager_ms, compiled_ms = [], []
             for _ in range(args.rounds):
-                eager_ms.append(time_updates(eager.learner, batches))
-                compiled_ms.append(time_updates(compiled.learner, batches))
+                eager_ms.append(time_updates(eager.learner, fresh()))
+                compiled_ms.append(time_updates(compiled.learner, fresh()))
             figures[preset] = {
                 "eager_ms_per_update": [round(v, 3) for v in eager_ms],
                 "compiled_ms_per_update": [round(v, 3) for v in compiled_ms],
                 "speedup_median": round(statistics.median(e / c for e, c in zip(eager_ms, compiled_ms)), 3),
                 "first_compiled_update_s": round(compile_s, 1),
+                "warm_up_round_s": round(warm_s, 1),
             }
     write_result("compiled_update", {"threads": args.threads, "updates_per_round": args.updates,
                                       "rounds": args.rounds, "presets": figures})

@@ -51,6 +51,12 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     # preset keeps the paper's values).
     "tau_0.005": (["--tau", "0.005"], "target networks 5x faster (tau 0.005, the modern presets')"),
     "actor_lr_1e-3": (["--actor-lr", "1e-3"], "actor learning rate 10x larger (1e-3, the critic's)"),
+    "tau_0.005_actor_lr_1e-3": (["--tau", "0.005", "--actor-lr", "1e-3"], "both pace-setters at once: tau 0.005 "
+                                                                           "and the actor's learning rate 1e-3"),
+    # The paper's other fixed values, varied one at a time towards the modern presets' to find what else slows it.
+    "ou_std_0.1": (["--ou-sigma", "0.0527"], "OU sigma 0.053: with theta 0.15 and time step 1 a stationary std of "
+                                             "0.1, the size of the modern presets' Gaussian noise (the paper's 0.37)"),
+    "batch_256": (["--batch-size", "256"], "minibatch 256 (the modern presets') instead of the paper's 64"),
     "actor_step_before": (["--actor-step", "before"], "the actor's gradient through the critic before this "
                                                       "update's critic step (as the preset's DDPGLoss)"),
 }
