@@ -106,3 +106,23 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
         assert a == pytest.approx(b, rel=1e-4, abs=1e-6)
     for p, q in zip(eager.learner.actor.parameters(), compiled.learner.actor.parameters()):
         assert torch.allclose(p, q, atol=1e-5)
+
+
+def test_a_checkpoint_with_a_gpus_random_state_resumes_on_a_machine_without_one(tmp_path):
+    """A run started on a GPU saves CUDA's generator too (TorchRL's GlobalRNGState); continued where there is
+    no GPU, it goes on with a note instead of failing."""
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", f"hydra.run.dir={run_dir}",
+                      cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    latest = run_dir / "checkpoints" / "latest.pt"
+    state = load_checkpoint(latest)
+    state["rng"]["torch_cuda"] = [torch.get_rng_state()]  # what a GPU's generator state looks like: bytes
+    latest.unlink()  # a hard link to the last frames_*.pt: write a file of its own
+    torch.save(state, latest)
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "holds a GPU's random state and this machine has no GPU" in proc.stdout
+    assert read_metrics(run_dir)[-1]["frames"] == 500
