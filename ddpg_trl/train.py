@@ -147,17 +147,22 @@ def upgrade_config(saved: dict) -> dict:
     collector = saved.get("collector") or {}
     if "learner" not in saved and collector.get("_target_") == "torchrl.collectors.Collector":
         collector["_target_"] = "ddpg_trl.collector.ResumableCollector"  # the old default, which resumed exactly
+    def has(key: str) -> bool:
+        node, leaf = key.split(".")
+        return leaf in (saved.get(node) or {})
+
+    # Which changed defaults the run never set, under the key's old name or its new one: read before moving.
+    unset = [k for k in CHANGED_DEFAULTS if not has(k) and not any(has(o) for o, n in MOVED_KEYS.items() if n == k)]
     for old, new in MOVED_KEYS.items():
-        node, leaf = old.split(".")
-        if leaf in saved.get(node, {}):
+        if has(old):
+            node, leaf = old.split(".")
             value = saved[node].pop(leaf)
             if new is not None:
                 new_node, new_leaf = new.split(".")
                 saved.setdefault(new_node, copy.deepcopy(defaults[new_node]))[new_leaf] = value
-    for key, old_default in CHANGED_DEFAULTS.items():
+    for key in unset:
         node, leaf = key.split(".")
-        if leaf not in saved.get(node, {}):
-            saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = old_default
+        saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = CHANGED_DEFAULTS[key]
     for key in ("learner", "evaluator", "checkpoint_keep"):
         saved.setdefault(key, copy.deepcopy(defaults[key]))
     return saved

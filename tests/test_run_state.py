@@ -73,6 +73,21 @@ def test_a_run_checkpointed_by_the_previous_release_resumes(tmp_path):
     assert "update_order: sequential" in (run_dir / "config.yaml").read_text()  # the order it was made with
 
 
+def test_a_run_from_before_the_update_order_existed_resumes_with_the_joint_update(tmp_path):
+    """The previous release's layout without ``trainer.update_order`` (runs made before the key existed, when
+    the update was joint): the resume keeps the joint update, though other trainer keys move to the new
+    ``learner`` node first."""
+    run_dir = tmp_path / "format1_run"
+    shutil.copytree(HERE / "data" / "format1_run", run_dir)
+    state = torch.load(run_dir / "checkpoints" / "frames_000000400.pt", weights_only=True)
+    del state["config"]["trainer"]["update_order"]
+    assert "final_lr_scale" in state["config"]["trainer"]  # a key that moves to learner beside it
+    torch.save(state, run_dir / "checkpoints" / "latest.pt")
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=600", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "update_order: joint" in (run_dir / "config.yaml").read_text()
+
+
 def test_the_learner_updates_alone_and_its_state_round_trips(tmp_path):
     """The update needs nothing of the loop: a batch in, the networks and targets stepped, losses out; and a
     second learner given its state_dict makes the same next update."""
