@@ -152,8 +152,10 @@ def validate(cfg) -> None:
                        f"loss.target_statistics must be one of batch, running, got {statistics!r}"))
     order = OmegaConf.select(cfg, "learner.update_order")
     if order is not None:
-        checks.append((order in ("sequential", "joint"),
-                       f"learner.update_order must be one of sequential, joint, got {order!r}"))
+        from ddpg_trl.learner import UPDATE_ORDERS  # imports torch: only where the order is set
+
+        checks.append((order in UPDATE_ORDERS,
+                       f"learner.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {order!r}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
         from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set

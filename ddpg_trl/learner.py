@@ -53,7 +53,7 @@ class DDPGLearner:
                  critic_optimizer, update_order: str = "sequential", final_lr_scale: float = 1.0,
                  total_frames: int = 1, init_random_frames: int = 0, compile: bool = False) -> None:
         if update_order not in UPDATE_ORDERS:
-            raise ValueError(f"trainer.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {update_order!r}")
+            raise ValueError(f"learner.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {update_order!r}")
         self.actor, self.critic, self.loss, self.target_update = actor, critic, loss, target_update
         self.actor_optimizer, self.critic_optimizer = actor_optimizer, critic_optimizer
         self.update_order, self.final_lr_scale = update_order, final_lr_scale
@@ -62,8 +62,9 @@ class DDPGLearner:
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
         wrap = torch.compile if compile else (lambda f: f)
-        self._joint = wrap(loss)
-        if update_order == "sequential":
+        if update_order == "joint":
+            self._joint = wrap(loss)
+        else:
             self._critic_loss, self._actor_loss = wrap(loss.loss_value), wrap(loss.loss_actor)
 
     def set_frames(self, frames: int) -> None:
