@@ -57,6 +57,8 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "ou_std_0.1": (["--ou-sigma", "0.0527"], "OU sigma 0.053: with theta 0.15 and time step 1 a stationary std of "
                                              "0.1, the size of the modern presets' Gaussian noise (the paper's 0.37)"),
     "batch_256": (["--batch-size", "256"], "minibatch 256 (the modern presets') instead of the paper's 64"),
+    "no_warmup": (["--init-random-frames", "0"], "no uniform-random warm-up: OU-noised policy actions and updates "
+                                                 "from the first full minibatch, as in the paper's Algorithm 1"),
     "actor_step_before": (["--actor-step", "before"], "the actor's gradient through the critic before this "
                                                       "update's critic step (as the preset's DDPGLoss)"),
 }

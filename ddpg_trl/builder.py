@@ -14,7 +14,11 @@ node               called with
 ``loss``           ``actor_network=``, ``value_network=``
 ``target_update``  ``loss_module=`` (``null``: no target update, for a loss without targets)
 ``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
-``collector``      ``create_env_fn=`` (the training env), ``policy=`` (actor followed by the exploration module)
+``collector``      ``create_env_fn=`` (a :class:`~ddpg_trl.envs.TrainEnvFactory`: in this process it returns the
+                   training env itself, in a worker process it builds a copy), ``policy=`` (actor followed by
+                   the exploration module). Two of the node's keys are the builder's, not passed on:
+                   ``num_envs`` (the training env becomes that many envs stepped as one batch) and
+                   ``policy_sync_every`` (read by the ``trainer`` node)
 ``learner``        ``actor=``, ``critic=``, ``loss=``, ``target_update=``, ``actor_optimizer=``, ``critic_optimizer=``
 ``evaluator``      ``env=`` (the evaluation env), ``actor=``, ``critic=``, ``metrics=``, ``run_dir=``
 ``logger``         nothing (a complete node, or empty for no logger)
@@ -25,14 +29,16 @@ node               called with
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
 import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict.nn import TensorDictSequential
 
+from ddpg_trl.envs import TrainEnvFactory
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
 from ddpg_trl.nstep import NStepReturns
@@ -40,6 +46,8 @@ from ddpg_trl.pixel_env import PIXELS_KEY
 from ddpg_trl.run_state import RunState
 from ddpg_trl.trainer import DDPGTrainer
 
+# Keys of the collector node that configure how the builder and trainer use the collector, not the collector.
+COLLECTOR_KEYS = ("num_envs", "policy_sync_every")
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes never replay the training env's random stream
 
 
@@ -102,11 +110,13 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     run_dir = Path(cfg.run_dir)
 
     make_env = instantiate(cfg.env)
-    train_env = make_env(seed=cfg.seed)
+    train_env_fn = TrainEnvFactory(make_env, seed=cfg.seed, num_envs=cfg.collector.get("num_envs", 1))
+    train_env = train_env_fn()
     eval_env = make_env(seed=cfg.seed + EVAL_SEED_OFFSET)
 
-    actor, critic = (net.to(cfg.device) for net in build_networks(cfg, train_env))
-    exploration = instantiate(cfg.exploration)(spec=train_env.action_spec).to(cfg.device)
+    # Specs of one env (the training env's carry a batch dimension when it steps several).
+    actor, critic = (net.to(cfg.device) for net in build_networks(cfg, eval_env))
+    exploration = instantiate(cfg.exploration)(spec=eval_env.action_spec).to(cfg.device)
     policy = TensorDictSequential(actor, exploration)
 
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
@@ -120,7 +130,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     buffer = instantiate(cfg.buffer)
     if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n
         buffer.append_transform(NStepReturns(n_steps=cfg.n_steps, gamma=cfg.loss.gamma))
-    collector = instantiate(cfg.collector)(create_env_fn=train_env, policy=policy)
+    collector = instantiate(_without(cfg.collector, COLLECTOR_KEYS))(create_env_fn=train_env_fn, policy=policy)
 
     logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None
     metrics = MetricsWriter(run_dir, logger)
@@ -131,6 +141,15 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
                          train_env=train_env, eval_env=eval_env, keep=cfg.checkpoint_keep)
     return instantiate(cfg.trainer)(collector=collector, buffer=buffer, learner=learner, exploration=exploration,
                                     evaluator=evaluator, run_state=run_state, metrics=metrics)
+
+
+def _without(node: DictConfig, keys: tuple[str, ...]) -> DictConfig:
+    """``node`` without ``keys``; its interpolations still resolve against the whole config."""
+    node = copy.copy(node)
+    with open_dict(node):
+        for key in keys:
+            node.pop(key, None)
+    return node
 
 
 def _config_source(cfg: DictConfig, run_dir: Path) -> dict:

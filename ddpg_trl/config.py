@@ -138,6 +138,18 @@ def validate(cfg) -> None:
     if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
                               "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))
+    num_envs = OmegaConf.select(cfg, "collector.num_envs", default=1)
+    frames_per_batch = OmegaConf.select(cfg, "collector.frames_per_batch")
+    checks.append((num_envs >= 1, f"collector.num_envs must be >= 1, got {num_envs}"))
+    if num_envs > 1 and frames_per_batch is not None:
+        checks.append((frames_per_batch % num_envs == 0,
+                       f"collector.frames_per_batch ({frames_per_batch}) must be a multiple of collector.num_envs "
+                       f"({num_envs}): each batch holds the same number of steps of every env"))
+    if num_envs > 1 and cfg.n_steps > 1:
+        checks.append((False, f"n_steps={cfg.n_steps} needs one env's steps in order; collector.num_envs={num_envs} "
+                              "interleaves several (use collector.num_envs=1 or n_steps=1)"))
+    sync = OmegaConf.select(cfg, "collector.policy_sync_every", default=0)
+    checks.append((sync >= 0, f"collector.policy_sync_every must be >= 0 (0: never), got {sync}"))
     if OmegaConf.select(cfg, "network.batch_norm") and OmegaConf.select(cfg, "network.layer_norm"):
         checks.append((False, "network.batch_norm and network.layer_norm are exclusive: set one of them to false"))
     tau = OmegaConf.select(cfg, "target_update.tau")

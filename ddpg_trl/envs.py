@@ -28,6 +28,7 @@ from torchrl.envs import (
     GymEnv,
     InitTracker,
     RewardSum,
+    SerialEnv,
     StepCounter,
     TransformedEnv,
 )
@@ -76,6 +77,58 @@ class _StablePhysics:
         out.update({self.reward_key: self.reward_spec.zero(), "done": true, "truncated": true.clone(),
                     "terminated": ~true, PHYSICS_ERROR_KEY: true.clone()})
         return out
+
+
+class TrainEnvFactory:
+    """The training env as collectors take it: a picklable callable that builds the env once per process.
+
+    Called in the process that made it, it returns the same env every time: the trainer's own, whose simulator
+    state a checkpoint holds, which a single-process collector then steps. A multi-process collector pickles it
+    and each worker builds its own env, with the same seeds, from the env node's factory.
+
+    Args:
+        make_env: the ``env`` node's factory, called with ``seed=``.
+        seed: the env's seed; with ``num_envs > 1`` the envs get ``seed``, ``seed + 1``, ...
+        num_envs: envs stepped as one batch (TorchRL's ``SerialEnv``, in this process; a batch of size
+            ``[num_envs]``); 1 gives the plain env.
+
+    Example:
+        >>> from functools import partial
+        >>> factory = TrainEnvFactory(partial(make_dmcontrol_env, "cartpole", "swingup"), seed=0, num_envs=2)
+        >>> factory() is factory(), factory().batch_size
+        (True, torch.Size([2]))
+    """
+
+    def __init__(self, make_env, seed: int, num_envs: int = 1) -> None:
+        self.make_env, self.seed, self.num_envs = make_env, seed, num_envs
+        self._env: EnvBase | None = None
+
+    def __call__(self, **kwargs) -> EnvBase:
+        if self._env is None or self._env.is_closed:
+            self._env = self._build()
+        return self._env
+
+    def _build(self) -> EnvBase:
+        if self.num_envs == 1:
+            return self.make_env(seed=self.seed)
+        # One process: on small CPUs, ParallelEnv's inter-process round trips cost more than the
+        # steps they overlap (benchmarks/throughput.py measures both).
+        env = SerialEnv(self.num_envs, [_Seeded(self.make_env, self.seed + i) for i in range(self.num_envs)])
+        env.start()
+        return env
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_env": None}  # a worker builds its own env
+
+
+class _Seeded:
+    """``make_env(seed=seed)`` as a picklable zero-argument factory."""
+
+    def __init__(self, make_env, seed: int) -> None:
+        self.make_env, self.seed = make_env, seed
+
+    def __call__(self, **kwargs) -> EnvBase:
+        return self.make_env(seed=self.seed, **kwargs)
 
 
 def unwrap_dm_env(env):

@@ -14,6 +14,7 @@ Example:
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -81,7 +82,8 @@ class RunState:
         collector = state["collector"]
         # Collectors that take options (TorchRL's single-process one) are told that the policy's weights may be
         # absent (checkpoints from before this format left them out: the learner holds them).
-        kwargs = {} if "policy_state_dict" in collector else {"strict": False}
+        takes_strict = "strict" in inspect.signature(self.collector.load_state_dict).parameters
+        kwargs = {"strict": False} if takes_strict and "policy_state_dict" not in collector else {}
         self.collector.load_state_dict(collector, **kwargs)
         exact = state["envs"]["train"] is not None and getattr(self.collector, "resumes_mid_episode", False)
         if exact and self._steps_own_env():

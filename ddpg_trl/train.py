@@ -8,6 +8,7 @@ launchers that requeue jobs) continues the run directory when it holds a checkpo
 from __future__ import annotations
 
 import copy
+import gc
 import shutil
 import sys
 from pathlib import Path
@@ -235,7 +236,15 @@ def _discard_fresh_run_dir(run_dir: Path) -> None:
 
 def main() -> None:
     """Console entry point (``ddpg-train``)."""
-    argv = sys.argv[1:]
+    try:
+        _dispatch(sys.argv[1:])
+    finally:
+        # Finalise the run's objects while the interpreter still runs: a multi-process collector's
+        # weight-sync queues start a thread when collected, which hangs during interpreter shutdown.
+        gc.collect()
+
+
+def _dispatch(argv: list[str]) -> None:
     resume_args = [a for a in argv if a.startswith("resume=") and a != "resume=auto"]
     if resume_args:
         _resume_or_exit(resume_args[-1].split("=", 1)[1], [a for a in argv if a not in resume_args])

@@ -58,6 +58,10 @@ class DDPGTrainer:
         checkpoint_every: frames between checkpoints.
         utd_ratio: gradient updates per collected frame (1.0: one update per environment step, paper).
         log_every: frames between logged loss averages.
+        policy_sync_every: updates between sending the policy's weights to the collector
+            (``collector.update_policy_weights_()``): a collector in another process acts with a copy of the
+            policy, which learns nothing until it is sent; an in-process collector acts with the trainer's own
+            (0: never sent).
         progress: show a tqdm progress bar.
         device: where sampled batches are moved to (the learner's networks live there).
         reward_range: ``[low, high]`` of the task's every reward (``None``: unbounded). When the critic's mean
@@ -73,7 +77,8 @@ class DDPGTrainer:
 
     def __init__(self, *, collector, buffer, learner, exploration, evaluator, run_state, metrics: MetricsWriter,
                  total_frames: int, init_random_frames: int, eval_every: int, checkpoint_every: int,
-                 utd_ratio: float = 1.0, log_every: int = 1000, progress: bool = True, device: str = "cpu",
+                 utd_ratio: float = 1.0, log_every: int = 1000, policy_sync_every: int = 0,
+                 progress: bool = True, device: str = "cpu",
                  reward_range: list[float] | None = None, q_range_tolerance: float = 0.05,
                  gamma: float = 0.99) -> None:
         self.collector, self.buffer, self.learner = collector, buffer, learner
@@ -83,6 +88,7 @@ class DDPGTrainer:
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.eval_every, self.checkpoint_every = eval_every, checkpoint_every
         self.utd_ratio, self.log_every, self.progress, self.device = utd_ratio, log_every, progress, device
+        self.policy_sync_every, self._synced_at = policy_sync_every, 0  # the learner's update count then
         self.q_guard = QRangeGuard(reward_range, gamma, q_range_tolerance)
         self.frames = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames = float("nan"), None
@@ -109,6 +115,8 @@ class DDPGTrainer:
         self._clock = (time.perf_counter(), self.frames)
         result = self.evaluate() if self.frames == 0 else {}  # frame 0 of every learning curve
         previous_handlers = self._catch_signals()
+        if self.policy_sync_every:  # a worker's copy of the policy holds the weights it was built with
+            self.collector.update_policy_weights_()
         try:
             for batch in self.collector:
                 frames = self._store(batch)
@@ -156,6 +164,9 @@ class DDPGTrainer:
             for name, value in self.learner.update(batch).items():
                 self._losses[name].append(value)
             self._owed_updates -= 1
+        if self.policy_sync_every and self.learner.updates - self._synced_at >= self.policy_sync_every:
+            self.collector.update_policy_weights_()
+            self._synced_at = self.learner.updates
 
     def _log(self, bar) -> None:
         """Log the losses' means since the last log, frames/s and counters; check the critic's range."""

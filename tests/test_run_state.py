@@ -141,3 +141,57 @@ def test_a_checkpoint_with_a_gpus_random_state_resumes_on_a_machine_without_one(
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "holds a GPU's random state and this machine has no GPU" in proc.stdout
     assert read_metrics(run_dir)[-1]["frames"] == 500
+
+
+def test_several_envs_step_as_one_batch_each_with_its_own_seed(tmp_path):
+    trainer = build(tmp_path, "collector.num_envs=2", "init_random_frames=0")
+    batch = next(iter(trainer.collector))
+    trainer.collector.shutdown()
+    assert batch.shape == (2, 5)  # frames_per_batch=10 over two envs
+    first = batch["observation"][:, 0]
+    assert not torch.equal(first[0], first[1])  # seeds seed and seed + 1: two different episodes
+    assert trainer.evaluator.env.batch_size == ()  # the test episodes still run one env
+
+
+def test_several_envs_train_checkpoint_and_resume(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", "collector.num_envs=2",
+                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    state = load_checkpoint(run_dir)
+    assert state["counters"]["replay_written"] == 300  # every env's every step went to the replay
+    assert state["collector"]["current_step"]["observation"].shape == (2, 5)
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "a new episode starts" in proc.stdout
+    assert read_metrics(run_dir)[-1]["frames"] == 500
+
+
+def test_an_async_collector_trains_checkpoints_and_resumes(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", "collector=async",
+                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert load_checkpoint(run_dir)["counters"]["replay_written"] == 300
+    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "a new episode starts" in proc.stdout
+    rows = read_metrics(run_dir)
+    assert rows[-1]["frames"] == 500 and rows[-1]["eval/return_mean"] >= 0
+
+
+def test_an_async_collector_acts_with_the_weights_the_trainer_sends(tmp_path):
+    """The worker's policy is a copy: it takes the learner's weights when they are sent, not before."""
+    trainer = build(tmp_path, "collector=async", "init_random_frames=0", "exploration.sigma=0")
+    final = [m for m in trainer.learner.actor.modules() if isinstance(m, torch.nn.Linear)][-1]
+    batches = iter(trainer.collector)
+    before = next(batches)["action"]
+    with torch.no_grad():  # the actor now says tanh(2) wherever it is
+        final.weight.zero_()
+        final.bias.fill_(2.0)
+    trainer.collector.update_policy_weights_()
+    after = [next(batches)["action"] for _ in range(3)][-1]  # batches already under way used the old weights
+    trainer.collector.shutdown()
+    target = torch.tanh(torch.tensor(2.0))
+    assert not torch.allclose(before, target.expand_as(before))
+    assert torch.allclose(after, target.expand_as(after), atol=1e-6)
