@@ -1,64 +1,295 @@
-"""Training throughput (frames/s, one gradient step per frame) on cartpole_swingup, by preset and
-torch thread count, each measured by a real `python -m ddpg_trl.train` run, one run at a time.
+"""Training throughput on cartpole_swingup from states, one gradient step per frame: ddpg_trl's presets and
+collectors against their limit and against Stable-Baselines3's DDPG, every figure a ratio measured in the same
+run, in alternating rounds.
 
-    python benchmarks/throughput.py [--frames 6000] [--threads 1 2]
+    python benchmarks/throughput.py [--frames 5000] [--rounds 2] [--variants ...] [--no-peer]
 
-Writes benchmarks/results/throughput.json: per preset and thread count the median `time/fps` after the
-random warm-up, the ratio of each thread count's frames/s to one thread's, and each preset's frames/s as a
-ratio to the modern preset's at the same thread count, all measured in the same run.
+- **Limit** of a preset: 1 / (t_env + t_update), measured in this process. t_update is one update written here in
+  plain PyTorch (the preset's widths, normalization, batch size, Adam, weight decay, soft target update, with
+  the actor's loss through the critic), t_env one raw dm_control step plus one forward of such an actor.
+- **ddpg_trl**: real ``python -m ddpg_trl.train`` runs, frames/s of the learning phase (the median of the logged
+  ``time/fps`` after the warm-up), for the defaults a user gets and for the collector options.
+- **Peer**: Stable-Baselines3's DDPG (``pip install -e ".[bench]"``) with ``experiment=modern``'s settings on the
+  same task through a small Gymnasium adapter, steps/s of its learning phase, at its default torch threads
+  and at one.
+
+Writes ``benchmarks/results/throughput.json`` and prints it as its last line.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
+TASK = ("cartpole", "swingup")
+
+# name -> overrides of `python -m ddpg_trl.train +task=cartpole_swingup`
+VARIANTS = {
+    "paper": ["experiment=paper"],
+    "modern": ["experiment=modern"],
+    "modern_ln": ["experiment=modern_ln"],
+    "modern_plus": ["experiment=modern_plus"],
+    "modern threads=2": ["experiment=modern", "threads=2"],
+    "modern num_envs=2": ["experiment=modern", "collector.num_envs=2"],
+    "modern num_envs=4": ["experiment=modern", "collector.num_envs=4", "collector.frames_per_batch=20"],
+    "modern num_envs=8": ["experiment=modern", "collector.num_envs=8", "collector.frames_per_batch=40"],
+    "modern async": ["experiment=modern", "collector=async"],
+    "paper async": ["experiment=paper", "collector=async"],
+}
+PRESETS = ("paper", "modern", "modern_ln", "modern_plus")
 
 
-def measure(preset: str, threads: int, frames: int, warmup: int) -> float:
+def ddpg_trl_fps(overrides: list[str], frames: int, warmup: int) -> float:
+    """Learning-phase frames/s of one real training run."""
     from ddpg_trl.metrics import read_metrics
 
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={preset}",
-               f"threads={threads}", f"total_frames={frames}", f"init_random_frames={warmup}",
-               f"eval_every={10 * frames}", "eval_episodes=1", f"checkpoint_every={10 * frames}",
-               "logger=none", "progress=false", f"hydra.run.dir={tmp}/run"]
-        subprocess.run(cmd, cwd=REPO, check=True, capture_output=True)
+        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", *overrides,
+               f"total_frames={frames}", f"init_random_frames={warmup}", f"eval_every={10 * frames}",
+               "eval_episodes=1", f"checkpoint_every={10 * frames}", "logger=none", "progress=false",
+               f"hydra.run.dir={tmp}/run"]
+        subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, timeout=1800)
         rows = read_metrics(Path(tmp) / "run")
     # skip the warm-up and the first learning interval; the final interval includes the last evaluation
     fps = [r["time/fps"] for r in rows if "time/fps" in r and warmup + 1000 < r["frames"] < frames]
     return statistics.median(fps)
 
 
+# --- the limit: the same networks and update in plain PyTorch --------------------------------------------
+
+
+def _settings(preset: str) -> dict:
+    """What the plain update needs from a preset's composed config."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ddpg_trl.config import config_dir
+
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "run_dir=unused"])
+    get = lambda key, default=None: OmegaConf.select(cfg, key, default=default)  # noqa: E731
+    return {"hidden": list(get("network.hidden_sizes")), "batch_norm": bool(get("network.batch_norm")),
+            "layer_norm": bool(get("network.layer_norm", False)), "batch": int(get("buffer.batch_size")),
+            "critic_wd": float(get("optim.critic.weight_decay", 0.0)), "tau": float(get("target_update.tau")),
+            "lr": (float(get("optim.actor.lr")), float(get("optim.critic.lr"))),
+            "utd": float(get("trainer.utd_ratio"))}
+
+
+def _plain_networks(obs_dim: int, act_dim: int, s: dict):
+    import torch
+    from torch import nn
+
+    def norm(width):
+        return [nn.BatchNorm1d(width)] if s["batch_norm"] else [nn.LayerNorm(width)] if s["layer_norm"] else []
+
+    def body(sizes):
+        layers = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            layers += [nn.Linear(a, b), *norm(b), nn.ReLU()]
+        return layers
+
+    h1, h2 = s["hidden"]
+    actor = nn.Sequential(*([nn.BatchNorm1d(obs_dim)] if s["batch_norm"] else []), *body([obs_dim, h1, h2]),
+                          nn.Linear(h2, act_dim), nn.Tanh())
+
+    class Critic(nn.Module):  # the action joins at the second layer, as in the presets
+        def __init__(self):
+            super().__init__()
+            self.first = nn.Sequential(*([nn.BatchNorm1d(obs_dim)] if s["batch_norm"] else []),
+                                       *body([obs_dim, h1]))
+            self.rest = nn.Sequential(nn.Linear(h1 + act_dim, h2), nn.ReLU(), nn.Linear(h2, 1))
+
+        def forward(self, obs, action):
+            return self.rest(torch.cat([self.first(obs), action], -1))
+
+    return actor, Critic()
+
+
+def plain_update_seconds(s: dict, obs_dim: int, act_dim: int, updates: int = 300) -> float:
+    """Seconds per DDPG update of the preset's networks and batch, plain PyTorch."""
+    import copy
+
+    import torch
+
+    actor, critic = _plain_networks(obs_dim, act_dim, s)
+    actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
+    opt_a = torch.optim.Adam(actor.parameters(), lr=s["lr"][0])
+    opt_c = torch.optim.Adam(critic.parameters(), lr=s["lr"][1], weight_decay=s["critic_wd"])
+    n = s["batch"]
+    data = [torch.randn(n, obs_dim), torch.rand(n, act_dim) * 2 - 1, torch.rand(n, 1), torch.randn(n, obs_dim)]
+    params = [p for net in (actor, critic) for p in net.parameters()]
+    targets = [p for net in (actor_t, critic_t) for p in net.parameters()]
+
+    def update():
+        obs, act, rew, nxt = data
+        with torch.no_grad():
+            y = rew + 0.99 * critic_t(nxt, actor_t(nxt))
+        loss_c = (critic(obs, act) - y).pow(2).mean()
+        opt_c.zero_grad()
+        loss_c.backward()
+        opt_c.step()
+        loss_a = -critic(obs, actor(obs)).mean()
+        opt_a.zero_grad()
+        loss_a.backward()
+        opt_a.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(targets, params, s["tau"])
+
+    for _ in range(30):
+        update()
+    start = time.perf_counter()
+    for _ in range(updates):
+        update()
+    return (time.perf_counter() - start) / updates
+
+
+def env_step_seconds(s: dict, steps: int = 2000) -> tuple[float, int, int]:
+    """Seconds per raw dm_control step plus one actor forward (eval mode, one observation)."""
+    import numpy as np
+    import torch
+    from dm_control import suite
+
+    env = suite.load(*TASK, task_kwargs={"random": 0})
+    flat = lambda ts: np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float32)  # noqa: E731
+    ts = env.reset()
+    obs_dim, act_dim = flat(ts).size, env.action_spec().shape[0]
+    actor, _ = _plain_networks(obs_dim, act_dim, s)
+    actor.eval()
+    start = time.perf_counter()
+    for _ in range(steps):
+        with torch.no_grad():
+            action = actor(torch.from_numpy(flat(ts))[None])[0].numpy()
+        ts = env.step(action)
+        if ts.last():
+            ts = env.reset()
+    return (time.perf_counter() - start) / steps, obs_dim, act_dim
+
+
+def limit_fps(preset: str, threads: int = 1) -> dict:
+    import torch
+
+    torch.set_num_threads(threads)
+    s = _settings(preset)
+    t_env, obs_dim, act_dim = env_step_seconds(s)
+    t_update = plain_update_seconds(s, obs_dim, act_dim)
+    return {"t_env_ms": round(t_env * 1e3, 3), "t_update_ms": round(t_update * 1e3, 3),
+            "limit_fps": round(1 / (t_env + s["utd"] * t_update), 1)}
+
+
+# --- the peer: Stable-Baselines3's DDPG through a Gymnasium adapter ------------------------------------
+
+
+def sb3_fps(frames: int, warmup: int, threads: int | None) -> float:
+    """Learning-phase steps/s of SB3's DDPG, in its own process (``MUJOCO_GL`` unset: it renders nothing)."""
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    cmd = [sys.executable, __file__, "--sb3-worker", str(frames), str(warmup), str(threads or 0)]
+    out = subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True, env=env, timeout=1800)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def _sb3_worker(frames: int, warmup: int, threads: int) -> None:
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from dm_control import suite
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    if threads:
+        torch.set_num_threads(threads)
+
+    class DMCEnv(gym.Env):  # dm_control as a Gymnasium env: flat float32 observations, actions in [-1, 1]
+        def __init__(self):
+            self.env = suite.load(*TASK, task_kwargs={"random": 0})
+            size = sum(int(np.prod(v.shape)) for v in self.env.observation_spec().values())
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, self.env.action_spec().shape, np.float32)
+
+        @staticmethod
+        def _flat(ts):
+            return np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            return self._flat(self.env.reset()), {}
+
+        def step(self, action):
+            ts = self.env.step(action)
+            return self._flat(ts), float(ts.reward), False, ts.last(), {}
+
+    class Clock(BaseCallback):  # the time at the end of the warm-up's first learning interval, as for ddpg_trl
+        def _on_step(self) -> bool:
+            if self.num_timesteps == warmup + 1000:
+                self.start = time.perf_counter()
+            return True
+
+    env = DMCEnv()
+    act_dim = env.action_space.shape[0]
+    # experiment=modern: 256-256, batch 256, tau 0.005, lr 3e-4, Gaussian noise 0.1, one update per step
+    model = DDPG("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=warmup,
+                 batch_size=256, tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1,
+                 action_noise=NormalActionNoise(np.zeros(act_dim), 0.1 * np.ones(act_dim)),
+                 policy_kwargs={"net_arch": [256, 256]}, seed=0, device="cpu")
+    clock = Clock()
+    model.learn(total_timesteps=frames, callback=clock)
+    print((frames - warmup - 1000) / (time.perf_counter() - clock.start))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--frames", type=int, default=5000)
     parser.add_argument("--warmup", type=int, default=1000)
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--presets", nargs="+", default=["paper", "modern", "modern_ln", "modern_plus"])
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--no-peer", action="store_true", help="skip Stable-Baselines3")
     args = parser.parse_args()
-    results = {}
-    for preset in args.presets:
-        fps = {t: measure(preset, t, args.frames, args.warmup) for t in args.threads}
-        results[preset] = {
-            "fps": {str(t): round(v, 1) for t, v in fps.items()},
-            "ratio_to_1_thread": {str(t): round(v / fps[args.threads[0]], 3) for t, v in fps.items()},
-        }
-    if "modern" in results:  # what a preset's changes cost, against the preset it is built on
-        base = results["modern"]["fps"]
-        for preset in results:
-            results[preset]["ratio_to_modern"] = {t: round(v / base[t], 3) for t, v in results[preset]["fps"].items()}
-    write_result("throughput", {"task": "cartpole_swingup", "frames": args.frames, "presets": results,
-                                "note": "frames/s with one gradient step per frame, learning included"})
+
+    fps: dict[str, list[float]] = {name: [] for name in args.variants}
+    peer = {"sb3 default threads": [], "sb3 threads=1": []} if not args.no_peer else {}
+    limits: dict[str, list[dict]] = {p: [] for p in PRESETS if p in args.variants}
+    for round_ in range(args.rounds):  # alternating: each round measures everything once
+        for preset in limits:
+            limits[preset].append(limit_fps(preset))
+        for name in args.variants:
+            fps[name].append(round(ddpg_trl_fps(VARIANTS[name], args.frames, args.warmup), 1))
+        for name, values in peer.items():
+            values.append(round(sb3_fps(args.frames, args.warmup, 1 if "threads=1" in name else None), 1))
+        print(json.dumps({"round": round_, "fps": fps, "peer": peer}), flush=True)
+
+    med = {name: statistics.median(v) for name, v in {**fps, **peer}.items()}
+    result = {"task": "cartpole_swingup", "frames": args.frames, "warmup": args.warmup, "rounds": args.rounds,
+              "fps": fps, "peer": peer,
+              "limit": {p: {"rounds": v, "limit_fps": statistics.median(r["limit_fps"] for r in v)}
+                        for p, v in limits.items()}}
+    # each round's own ratio, so the machine's drift between rounds cancels
+    result["ratio_to_limit"] = {p: [round(f / r["limit_fps"], 3) for f, r in zip(fps[p], limits[p])]
+                                for p in limits}
+    if peer and "modern" in fps:
+        result["ratio_to_sb3"] = {
+            name: [round(f / s, 3) for f, s in zip(fps[name], peer["sb3 default threads"])]
+            for name in fps if name.startswith("modern")}
+        result["ratio_to_sb3_threads_1"] = {
+            name: [round(f / s, 3) for f, s in zip(fps[name], peer["sb3 threads=1"])]
+            for name in fps if name.startswith("modern")}
+    result["median_fps"] = {k: round(v, 1) for k, v in med.items()}
+    result["note"] = ("frames/s of the learning phase with one gradient step per frame; ddpg_trl at threads=1 (its "
+                      "default) unless the variant says otherwise")
+    write_result("throughput", result)
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "--sb3-worker":
+        _sb3_worker(*(int(a) for a in sys.argv[2:5]))
+    else:
+        main()
