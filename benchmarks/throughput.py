@@ -9,6 +9,8 @@ run, in alternating rounds.
   the actor's loss through the critic), t_env one raw dm_control step plus one forward of such an actor.
 - **ddpg_trl**: real ``python -m ddpg_trl.train`` runs, frames/s of the learning phase (the median of the logged
   ``time/fps`` after the warm-up), for the defaults a user gets and for the collector options.
+- **Breakdown**: milliseconds per frame in collection, replay extend, sampling and the update, timed in this
+  process on each preset's trainer.
 - **Peer**: Stable-Baselines3's DDPG (``pip install -e ".[bench]"``) with ``experiment=modern``'s settings on the
   same task through a small Gymnasium adapter, steps/s of its learning phase, at its default torch threads
   and at one.
@@ -187,6 +189,50 @@ def limit_fps(preset: str, threads: int = 1) -> dict:
             "limit_fps": round(1 / (t_env + s["utd"] * t_update), 1)}
 
 
+# --- where a ddpg_trl step goes ---------------------------------------------------------------------------
+
+
+def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> dict:
+    """Milliseconds per frame in each phase of the loop (collect, extend, sample, update), timed in this
+    process on a trainer built as ``python -m ddpg_trl.train`` builds it, after 1000 frames of warm-up."""
+    import tempfile
+
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    from ddpg_trl.builder import build_trainer
+    from ddpg_trl.config import config_dir
+
+    with tempfile.TemporaryDirectory() as tmp, initialize_config_dir(str(config_dir()), version_base=None):
+        cfg = compose("config", ["+task=cartpole_swingup", *overrides, "logger=none", "progress=false",
+                                 f"threads={threads}", "init_random_frames=1000", f"run_dir={tmp}/run"])
+        trainer = build_trainer(cfg)
+        collector, buffer, learner = trainer.collector, trainer.buffer, trainer.learner
+        batches_iter = iter(collector)
+        while len(buffer) < 1000:
+            buffer.extend(next(batches_iter).reshape(-1))
+        spent = dict.fromkeys(("collect", "extend", "sample", "update"), 0.0)
+        frames = 0
+        for _ in range(batches):
+            t0 = time.perf_counter()
+            batch = next(batches_iter)
+            t1 = time.perf_counter()
+            buffer.extend(batch.reshape(-1))
+            spent["collect"] += t1 - t0
+            spent["extend"] += time.perf_counter() - t1
+            for _ in range(batch.numel()):
+                t2 = time.perf_counter()
+                sample = buffer.sample()
+                t3 = time.perf_counter()
+                learner.update(sample)
+                spent["sample"] += t3 - t2
+                spent["update"] += time.perf_counter() - t3
+            frames += batch.numel()
+        collector.shutdown()
+        torch.set_num_threads(1)
+    return {k: round(v / frames * 1e3, 3) for k, v in spent.items()}
+
+
 # --- the peer: Stable-Baselines3's DDPG through a Gymnasium adapter ------------------------------------
 
 
@@ -267,6 +313,7 @@ def main() -> None:
             values.append(round(sb3_fps(args.frames, args.warmup, 1 if "threads=1" in name else None), 1))
         print(json.dumps({"round": round_, "fps": fps, "peer": peer}), flush=True)
 
+    breakdown = {p: breakdown_ms(VARIANTS[p]) for p in PRESETS if p in args.variants}
     med = {name: statistics.median(v) for name, v in {**fps, **peer}.items()}
     result = {"task": "cartpole_swingup", "frames": args.frames, "warmup": args.warmup, "rounds": args.rounds,
               "fps": fps, "peer": peer,
@@ -283,6 +330,7 @@ def main() -> None:
             name: [round(f / s, 3) for f, s in zip(fps[name], peer["sb3 threads=1"])]
             for name in fps if name.startswith("modern")}
     result["median_fps"] = {k: round(v, 1) for k, v in med.items()}
+    result["breakdown_ms_per_frame"] = breakdown
     result["note"] = ("frames/s of the learning phase with one gradient step per frame; ddpg_trl at threads=1 (its "
                       "default) unless the variant says otherwise")
     write_result("throughput", result)

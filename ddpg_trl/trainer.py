@@ -91,7 +91,7 @@ class DDPGTrainer:
         self.policy_sync_every, self._synced_at = policy_sync_every, 0  # the learner's update count then
         self.q_guard = QRangeGuard(reward_range, gamma, q_range_tolerance)
         self.frames = self.physics_errors = 0
-        self.last_eval_return, self._last_eval_frames = float("nan"), None
+        self.last_eval_return, self._last_eval_frames, self._fps = float("nan"), None, float("nan")
         self._owed_updates = 0.0  # fractional updates carried between batches (utd_ratio not an integer)
         self._losses: dict[str, list[float]] = defaultdict(list)  # since the last log event
         self._stop_signal: int | None = None
@@ -126,6 +126,7 @@ class DDPGTrainer:
                     next_log = self._after(self.log_every)
                 if self.frames >= next_eval:
                     result = self.evaluate()
+                    self._show(bar)
                     next_eval = self._after(self.eval_every)
                 if self.frames >= next_ckpt:
                     self.save()
@@ -135,6 +136,7 @@ class DDPGTrainer:
                     self._stop(previous_handlers)
             if self.frames != self._last_eval_frames:
                 result = self.evaluate()
+                self._show(bar)
             self.save()  # a no-op when the last batch ended on a checkpoint boundary
         finally:
             bar.close()
@@ -179,8 +181,13 @@ class DDPGTrainer:
         self._losses.clear()
         if "train/q_mean" in means:
             self._check_q_range({"train/q_mean": float(means["train/q_mean"])})
+        self._fps = fps
+        self._show(bar)
+
+    def _show(self, bar) -> None:
+        """The progress bar's figures: the latest frames/s and evaluation, and the critic's warning."""
         flag = {"critic": "DIVERGING"} if self.q_guard.warning else {}
-        bar.set_postfix(fps=f"{fps:.0f}", eval_return=f"{self.last_eval_return:.1f}", **flag)
+        bar.set_postfix(fps=f"{self._fps:.0f}", eval_return=f"{self.last_eval_return:.1f}", **flag)
 
     def _stop(self, previous_handlers: dict) -> None:
         """Checkpoint and stop after a signal (handing a preemption over to the job system)."""

@@ -89,3 +89,16 @@ def test_multirun_sweep_gives_each_run_its_directory(tmp_path, launcher, banner)
     assert runs == ["pendulum_seed0_0", "pendulum_seed1_1"]
     seeds = [json.loads(line)["frames"] for line in (tmp_path / "sweep" / runs[1] / "metrics.jsonl").open()]
     assert seeds[-1] == 300  # each job ran to the end
+
+
+def test_the_progress_bar_ends_on_the_final_evaluation(tmp_path):
+    # total_frames is no multiple of eval_every: the last evaluation comes after the loop, past every log event
+    args = [a for a in TINY if not a.startswith(("progress", "total_frames"))]
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *args, "total_frames=250", "progress=true",
+                      "logger=none", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    final = read_metrics(tmp_path / "run")[-1]
+    assert final["frames"] == 250 and "eval/return_mean" in final
+    last_bar = proc.stderr.replace("\r", "\n").strip().splitlines()
+    last_bar = [line for line in last_bar if "eval_return=" in line][-1]
+    assert f"eval_return={final['eval/return_mean']:.1f}" in last_bar
