@@ -30,17 +30,26 @@ def test_checkpoint_keep_leaves_the_newest_checkpoints_and_the_run_still_resumes
                                                                                    "frames_000001200.pt"]
 
 
-def test_torchrls_own_collector_trains_and_resumes_with_a_new_episode(tmp_path):
-    """A collector the package does not ship, used through TorchRL's public API only: the run trains and
-    checkpoints, and its resume says that the episode in progress could not be continued."""
+def train_and_resume_with_a_new_episode(tmp_path, *overrides: str, check_checkpoint=None) -> Path:
+    """Train a tiny run with ``overrides`` (``check_checkpoint(state)`` then looks at its checkpoint), resume it
+    to 500 frames, and check that the resume said it starts a new episode. Returns the run directory."""
     run_dir = tmp_path / "run"
-    args = ["+task=cartpole_swingup", *TINY, "logger=none", "collector._target_=torchrl.collectors.Collector"]
-    proc = run_module("ddpg_trl.train", *args, f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", *overrides,
+                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    if check_checkpoint is not None:
+        check_checkpoint(load_checkpoint(run_dir))
     proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "cannot be restored mid-episode: a new episode starts" in proc.stdout
     assert read_metrics(run_dir)[-1]["frames"] == 500
+    return run_dir
+
+
+def test_torchrls_own_collector_trains_and_resumes_with_a_new_episode(tmp_path):
+    """A collector the package does not ship, used through TorchRL's public API only: the run trains and
+    checkpoints, and its resume says that the episode in progress could not be continued."""
+    train_and_resume_with_a_new_episode(tmp_path, "collector._target_=torchrl.collectors.Collector")
 
 
 def test_the_default_collector_resumes_mid_episode_without_a_note(tmp_path):
@@ -154,30 +163,19 @@ def test_several_envs_step_as_one_batch_each_with_its_own_seed(tmp_path):
 
 
 def test_several_envs_train_checkpoint_and_resume(tmp_path):
-    run_dir = tmp_path / "run"
-    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", "collector.num_envs=2",
-                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    state = load_checkpoint(run_dir)
-    assert state["counters"]["replay_written"] == 300  # every env's every step went to the replay
-    assert state["collector"]["current_step"]["observation"].shape == (2, 5)
-    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "a new episode starts" in proc.stdout
-    assert read_metrics(run_dir)[-1]["frames"] == 500
+    def check(state):
+        assert state["counters"]["replay_written"] == 300  # every env's every step went to the replay
+        assert state["collector"]["current_step"]["observation"].shape == (2, 5)
+
+    train_and_resume_with_a_new_episode(tmp_path, "collector.num_envs=2", check_checkpoint=check)
 
 
 def test_an_async_collector_trains_checkpoints_and_resumes(tmp_path):
-    run_dir = tmp_path / "run"
-    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *TINY, "logger=none", "collector=async",
-                      f"hydra.run.dir={run_dir}", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert load_checkpoint(run_dir)["counters"]["replay_written"] == 300
-    proc = run_module("ddpg_trl.train", f"resume={run_dir}", "total_frames=500", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "a new episode starts" in proc.stdout
-    rows = read_metrics(run_dir)
-    assert rows[-1]["frames"] == 500 and rows[-1]["eval/return_mean"] >= 0
+    def check(state):
+        assert state["counters"]["replay_written"] == 300  # the worker's batches all reached the replay
+
+    run_dir = train_and_resume_with_a_new_episode(tmp_path, "collector=async", check_checkpoint=check)
+    assert read_metrics(run_dir)[-1]["eval/return_mean"] >= 0  # the final evaluation after the resume
 
 
 def test_an_async_collector_acts_with_the_weights_the_trainer_sends(tmp_path):
