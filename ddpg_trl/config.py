@@ -150,6 +150,9 @@ def validate(cfg) -> None:
                               "interleaves several (use collector.num_envs=1 or n_steps=1)"))
     sync = OmegaConf.select(cfg, "collector.policy_sync_every", default=0)
     checks.append((sync >= 0, f"collector.policy_sync_every must be >= 0 (0: never), got {sync}"))
+    momentum = OmegaConf.select(cfg, "network.bn_momentum")
+    if momentum is not None:
+        checks.append((0 < momentum <= 1, f"network.bn_momentum must lie in (0, 1], got {momentum}"))
     if OmegaConf.select(cfg, "network.batch_norm") and OmegaConf.select(cfg, "network.layer_norm"):
         checks.append((False, "network.batch_norm and network.layer_norm are exclusive: set one of them to false"))
     tau = OmegaConf.select(cfg, "target_update.tau")

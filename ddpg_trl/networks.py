@@ -33,24 +33,25 @@ class BatchNorm(nn.BatchNorm1d):
         return super().forward(x.reshape(-1, x.shape[-1])).reshape(*lead, x.shape[-1])
 
 
-def _hidden_norm(hidden_sizes: Sequence[int], batch_norm: bool, layer_norm: bool) -> dict:
+def _hidden_norm(hidden_sizes: Sequence[int], batch_norm: bool, layer_norm: bool, bn_momentum: float = 0.1) -> dict:
     """TorchRL ``MLP`` keyword arguments putting BN or LayerNorm after each hidden Linear (or neither)."""
     if batch_norm and layer_norm:
         raise ValueError("batch_norm and layer_norm are exclusive: switch one of them off")
     if batch_norm:
-        return dict(norm_class=BatchNorm, norm_kwargs=[{"num_features": h} for h in hidden_sizes])
+        return dict(norm_class=BatchNorm,
+                    norm_kwargs=[{"num_features": h, "momentum": bn_momentum} for h in hidden_sizes])
     if layer_norm:
         return dict(norm_class=nn.LayerNorm, norm_kwargs=[{"normalized_shape": h} for h in hidden_sizes])
     return {}
 
 
 def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch_norm: bool,
-         final_init: float, layer_norm: bool = False) -> nn.Sequential:
+         final_init: float, layer_norm: bool = False, bn_momentum: float = 0.1) -> nn.Sequential:
     """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU."""
     body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
-               activation_class=nn.ReLU, **_hidden_norm(hidden_sizes, batch_norm, layer_norm))
+               activation_class=nn.ReLU, **_hidden_norm(hidden_sizes, batch_norm, layer_norm, bn_momentum))
     _init_final(body[-1], final_init)
-    return nn.Sequential(BatchNorm(in_features), body) if batch_norm else nn.Sequential(body)
+    return nn.Sequential(BatchNorm(in_features, momentum=bn_momentum), body) if batch_norm else nn.Sequential(body)
 
 
 def _init_final(layer: nn.Linear, bound: float) -> None:
@@ -66,6 +67,7 @@ def make_actor(
     batch_norm: bool = True,
     final_init: float = 3e-3,
     layer_norm: bool = False,
+    bn_momentum: float = 0.1,
 ) -> TensorDictSequential:
     """Deterministic policy mu(s): reads ``"observation"``, writes ``"action"`` within the action bounds.
 
@@ -77,6 +79,8 @@ def make_actor(
         final_init: half-width of the uniform init of the output layer. Default ``3e-3`` (paper).
         layer_norm: LayerNorm after every hidden Linear instead of batch normalization (exclusive with
             ``batch_norm``). Default ``False``.
+        bn_momentum: weight of each batch in batch norm's running statistics, which the policy acts with.
+            Default ``0.1`` (PyTorch's; the paper gives none, TensorFlow-era code used 0.001).
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -87,7 +91,7 @@ def make_actor(
         torch.Size([1])
     """
     net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init,
-               layer_norm)
+               layer_norm, bn_momentum)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=["observation"], out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
@@ -107,17 +111,18 @@ class CriticNet(nn.Module):
             ``0`` concatenates it to the input (CleanRL, SB3), ``1`` to the first hidden layer's output.
         layer_norm: LayerNorm after every hidden Linear, the joint layers included (exclusive with
             ``batch_norm``).
+        bn_momentum: batch norm's running-statistics momentum.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
                  batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1,
-                 layer_norm: bool = False) -> None:
+                 layer_norm: bool = False, bn_momentum: float = 0.1) -> None:
         super().__init__()
         if not 0 <= action_layer < len(hidden_sizes):
             raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
         state_sizes, joint_sizes = hidden_sizes[:action_layer], hidden_sizes[action_layer:]
-        state_norm = _hidden_norm(state_sizes, batch_norm, layer_norm)  # refuses both at once
-        layers: list[nn.Module] = [BatchNorm(obs_dim)] if batch_norm else []
+        state_norm = _hidden_norm(state_sizes, batch_norm, layer_norm, bn_momentum)  # refuses both at once
+        layers: list[nn.Module] = [BatchNorm(obs_dim, momentum=bn_momentum)] if batch_norm else []
         width = obs_dim
         for i, size in enumerate(state_sizes):
             layers.append(nn.Linear(width, size))
@@ -144,6 +149,7 @@ def make_critic(
     final_init: float = 3e-3,
     action_layer: int = 1,
     layer_norm: bool = False,
+    bn_momentum: float = 0.1,
 ) -> ValueOperator:
     """Action-value critic: reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``.
 
@@ -157,6 +163,7 @@ def make_critic(
             the action enters at the second hidden layer); ``0`` concatenates it to the input.
         layer_norm: LayerNorm after every hidden Linear, before and after the action joins (exclusive
             with ``batch_norm``). Default ``False``.
+        bn_momentum: batch norm's running-statistics momentum. Default ``0.1`` (PyTorch's).
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -167,7 +174,7 @@ def make_critic(
         torch.Size([1])
     """
     net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
-                    action_layer, layer_norm)
+                    action_layer, layer_norm, bn_momentum)
     return ValueOperator(net, in_keys=["observation", "action"])
 
 

@@ -101,6 +101,8 @@ CASES = [
      ["collector.frames_per_batch (10) must be a multiple of collector.num_envs (3)"]),
     ("n-step returns over several envs", "train", ["+task=pendulum", "collector.num_envs=2", "n_steps=3"], None,
      ["n_steps=3 needs one env's steps in order"]),
+    ("batch-norm momentum out of range", "train", ["+task=pendulum", "network.bn_momentum=0"], None,
+     ["network.bn_momentum must lie in (0, 1], got 0"]),
     ("batch norm and layer norm together", "train", ["+task=pendulum", "network.layer_norm=true"], None,
      ["network.batch_norm and network.layer_norm are exclusive"]),
     ("run directory exists", "train", ["+task=pendulum", "hydra.run.dir={run}"], None,

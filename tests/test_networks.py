@@ -132,3 +132,17 @@ def test_layer_norm_and_batch_norm_are_exclusive(cartpole_env):
         make_actor(**_specs(cartpole_env), batch_norm=True, layer_norm=True)
     with pytest.raises(ValueError, match="exclusive"):
         make_critic(**_specs(cartpole_env), batch_norm=True, layer_norm=True)
+
+
+def test_bn_momentum_sets_how_far_one_batch_moves_the_running_statistics(tmp_path):
+    from tests.conftest import build
+
+    trainer = build(tmp_path, "network.bn_momentum=0.01")
+    actor, critic = trainer.learner.actor, trainer.learner.critic
+    norms = [m for net in (actor, critic) for m in net.modules() if isinstance(m, nn.BatchNorm1d)]
+    assert len(norms) == 5 and all(m.momentum == 0.01 for m in norms)  # actor: input + 2 hidden; critic: input + 1
+    first = norms[0]  # the actor's input normalisation: its running mean starts at 0
+    batch = trainer.evaluator.env.rollout(64, break_when_any_done=False)
+    actor.train()
+    actor(batch)
+    assert torch.allclose(first.running_mean, 0.01 * batch["observation"].mean(0), atol=1e-6)

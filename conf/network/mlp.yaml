@@ -4,6 +4,7 @@ batch_norm: true          # BN on the state input and hidden layers (actor), bef
 final_init: 3.0e-3        # output layers drawn uniformly in [-final_init, final_init]
 critic_action_layer: 1    # state-only hidden layers before the action joins the critic (0: at the input)
 layer_norm: false         # LayerNorm after every hidden Linear of both networks (needs batch_norm=false)
+bn_momentum: 0.1          # weight of each batch in BN's running statistics, which acting uses (paper: not given)
 actor:
   _target_: ddpg_trl.networks.make_actor
   _partial_: true
@@ -11,6 +12,7 @@ actor:
   batch_norm: ${..batch_norm}
   final_init: ${..final_init}
   layer_norm: ${..layer_norm}
+  bn_momentum: ${..bn_momentum}
 critic:
   _target_: ddpg_trl.networks.make_critic
   _partial_: true
@@ -19,3 +21,4 @@ critic:
   final_init: ${..final_init}
   action_layer: ${..critic_action_layer}
   layer_norm: ${..layer_norm}
+  bn_momentum: ${..bn_momentum}
