@@ -82,7 +82,8 @@ class RunState:
         collector = state["collector"]
         # Collectors that take options (TorchRL's single-process one) are told that the policy's weights may be
         # absent (checkpoints from before this format left them out: the learner holds them).
-        takes_strict = "strict" in inspect.signature(self.collector.load_state_dict).parameters
+        params = inspect.signature(self.collector.load_state_dict).parameters.values()
+        takes_strict = any(p.name == "strict" or p.kind is p.VAR_KEYWORD for p in params)
         kwargs = {"strict": False} if takes_strict and "policy_state_dict" not in collector else {}
         self.collector.load_state_dict(collector, **kwargs)
         exact = state["envs"]["train"] is not None and getattr(self.collector, "resumes_mid_episode", False)
