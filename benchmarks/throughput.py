@@ -156,14 +156,20 @@ def plain_update_seconds(s: dict, obs_dim: int, act_dim: int, updates: int = 300
     return (time.perf_counter() - start) / updates
 
 
+def _flat_observation(time_step):
+    """A dm_control time step's observation entries as one float32 vector."""
+    import numpy as np
+
+    return np.concatenate([np.ravel(v) for v in time_step.observation.values()]).astype(np.float32)
+
+
 def env_step_seconds(s: dict, steps: int = 2000) -> tuple[float, int, int]:
     """Seconds per raw dm_control step plus one actor forward (eval mode, one observation)."""
-    import numpy as np
     import torch
     from dm_control import suite
 
     env = suite.load(*TASK, task_kwargs={"random": 0})
-    flat = lambda ts: np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float32)  # noqa: E731
+    flat = _flat_observation
     ts = env.reset()
     obs_dim, act_dim = flat(ts).size, env.action_spec().shape[0]
     actor, _ = _plain_networks(obs_dim, act_dim, s)
@@ -195,8 +201,6 @@ def limit_fps(preset: str, threads: int = 1) -> dict:
 def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> dict:
     """Milliseconds per frame in each phase of the loop (collect, extend, sample, update), timed in this
     process on a trainer built as ``python -m ddpg_trl.train`` builds it, after 1000 frames of warm-up."""
-    import tempfile
-
     import torch
     from hydra import compose, initialize_config_dir
 
@@ -263,16 +267,12 @@ def _sb3_worker(frames: int, warmup: int, threads: int) -> None:
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
             self.action_space = gym.spaces.Box(-1.0, 1.0, self.env.action_spec().shape, np.float32)
 
-        @staticmethod
-        def _flat(ts):
-            return np.concatenate([np.ravel(v) for v in ts.observation.values()]).astype(np.float32)
-
         def reset(self, *, seed=None, options=None):
-            return self._flat(self.env.reset()), {}
+            return _flat_observation(self.env.reset()), {}
 
         def step(self, action):
             ts = self.env.step(action)
-            return self._flat(ts), float(ts.reward), False, ts.last(), {}
+            return _flat_observation(ts), float(ts.reward), False, ts.last(), {}
 
     class Clock(BaseCallback):  # the time at the end of the warm-up's first learning interval, as for ddpg_trl
         def _on_step(self) -> bool:

@@ -12,6 +12,7 @@ ends the episode as a truncation (see :class:`StableDMControlEnv`).
 from __future__ import annotations
 
 import logging
+from functools import partial
 
 import torch
 from dm_control.rl.control import PhysicsError
@@ -111,24 +112,15 @@ class TrainEnvFactory:
     def _build(self) -> EnvBase:
         if self.num_envs == 1:
             return self.make_env(seed=self.seed)
-        # One process: on small CPUs, ParallelEnv's inter-process round trips cost more than the
-        # steps they overlap (benchmarks/throughput.py measures both).
-        env = SerialEnv(self.num_envs, [_Seeded(self.make_env, self.seed + i) for i in range(self.num_envs)])
+        # One process: on 2 cores, ParallelEnv's inter-process round trips cost more than the steps they
+        # overlap (2 envs: 264 against SerialEnv's 554 env frames/s; benchmarks/README.md#throughput).
+        env = SerialEnv(self.num_envs, [partial(self.make_env, seed=self.seed + i) for i in range(self.num_envs)])
         env.start()
         return env
 
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_env": None}  # a worker builds its own env
 
-
-class _Seeded:
-    """``make_env(seed=seed)`` as a picklable zero-argument factory."""
-
-    def __init__(self, make_env, seed: int) -> None:
-        self.make_env, self.seed = make_env, seed
-
-    def __call__(self, **kwargs) -> EnvBase:
-        return self.make_env(seed=self.seed, **kwargs)
 
 
 def unwrap_dm_env(env):

@@ -117,6 +117,7 @@ class DDPGTrainer:
         previous_handlers = self._catch_signals()
         if self.policy_sync_every:  # a worker's copy of the policy holds the weights it was built with
             self.collector.update_policy_weights_()
+            self._synced_at = self.learner.updates
         try:
             for batch in self.collector:
                 frames = self._store(batch)
