@@ -61,6 +61,8 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
                                                  "from the first full minibatch, as in the paper's Algorithm 1"),
     "actor_step_before": (["--actor-step", "before"], "the actor's gradient through the critic before this "
                                                       "update's critic step (as the preset's DDPGLoss)"),
+    "actor_output_bn": (["--actor-output-bn"], "batch norm on the actor's output layer too, before its tanh "
+                                               "(\"all layers of mu\" read as including the output)"),
 }
 
 

@@ -79,7 +79,8 @@ def _linear(fan_in: int, fan_out: int, bound: float | None = None) -> nn.Linear:
 class Actor(nn.Module):
     """BN(s) -> 400 -> BN -> ReLU -> 300 -> BN -> ReLU -> tanh output, scaled to [low, high]."""
 
-    def __init__(self, obs_dim, action_dim, low, high, hidden=(400, 300), norm=None, final_init=3e-3):
+    def __init__(self, obs_dim, action_dim, low, high, hidden=(400, 300), norm=None, final_init=3e-3,
+                 output_norm=False):
         super().__init__()
         layers: list[nn.Module] = [norm(obs_dim)] if norm else []
         width = obs_dim
@@ -90,6 +91,8 @@ class Actor(nn.Module):
             layers.append(nn.ReLU())
             width = h
         layers.append(_linear(width, action_dim, final_init))
+        if norm and output_norm:  # "all layers of mu" read as including the output, before the tanh
+            layers.append(norm(action_dim))
         self.net = nn.Sequential(*layers)
         self.register_buffer("scale", torch.as_tensor((high - low) / 2))
         self.register_buffer("centre", torch.as_tensor((high + low) / 2))
@@ -179,7 +182,8 @@ class DDPG:
             return nn.BatchNorm1d(width, momentum=args.bn_momentum, eps=args.bn_eps)
 
         norm = None if args.no_bn else norm
-        self.actor = Actor(env.obs_dim, env.action_dim, env.low, env.high, norm=norm, final_init=args.final_init)
+        self.actor = Actor(env.obs_dim, env.action_dim, env.low, env.high, norm=norm, final_init=args.final_init,
+                           output_norm=args.actor_output_bn)
         self.critic = Critic(env.obs_dim, env.action_dim, norm=norm, final_init=args.final_init)
         self.actor_target, self.critic_target = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for net in (self.actor_target, self.critic_target):
@@ -396,6 +400,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--ou-sigma", type=float, default=0.2)
     p.add_argument("--final-init", type=float, default=3e-3)
     p.add_argument("--no-bn", action="store_true", help="no batch normalization (the paper's ablation)")
+    p.add_argument("--actor-output-bn", action="store_true",
+                   help="batch norm on the actor's output layer too, before its tanh")
     # where the paper is silent; defaults are what the preset did when the issue was filed
     p.add_argument("--ou-dt", type=float, default=0.01, help="OU time step (TorchRL's default 0.01)")
     p.add_argument("--bn-momentum", type=float, default=0.1, help="running-statistics momentum (PyTorch's 0.1)")
