@@ -36,7 +36,9 @@ REFERENCE_FLAGS = ["--target-mode", "train", "--wd-form", "decoupled", "--ou-dt"
 
 # The preset as shipped, and with its update in one pass (the actor's gradient through the critic before the
 # critic's step: the order of the preset's runs before the sequential update became its default).
-PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]}
+PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"],
+                    # batch norm on the actor's output layer too (network.actor_output_norm)
+                    "preset_output_norm": ["network.actor_output_norm=true"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 

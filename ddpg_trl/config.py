@@ -91,12 +91,23 @@ def _wandb_offline() -> bool:
     return not os.environ.get("WANDB_API_KEY")
 
 
+def _cores() -> int:
+    # The CPU cores this process may use (its affinity, not the machine's count).
+    return len(os.sched_getaffinity(0))
+
+
 def _parallel_jobs(threads: int) -> int:
     # Jobs of a local sweep that fit the cores this process may use, at `threads` torch threads each.
-    return max(1, len(os.sched_getaffinity(0)) // max(1, int(threads)))
+    return max(1, _cores() // max(1, int(threads)))
 
 
-for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.parallel_jobs", _parallel_jobs)):
+def _cores_per_job(threads: int) -> int:
+    # The cores a Ray task asks for: its torch threads, but never more than there are (it would never start).
+    return max(1, min(int(threads), _cores()))
+
+
+for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.parallel_jobs", _parallel_jobs),
+                         ("ddpg_trl.cores", _cores), ("ddpg_trl.cores_per_job", _cores_per_job)):
     if not OmegaConf.has_resolver(_name):
         OmegaConf.register_new_resolver(_name, _resolver)
 
@@ -155,6 +166,8 @@ def validate(cfg) -> None:
         checks.append((0 < momentum <= 1, f"network.bn_momentum must lie in (0, 1], got {momentum}"))
     if OmegaConf.select(cfg, "network.batch_norm") and OmegaConf.select(cfg, "network.layer_norm"):
         checks.append((False, "network.batch_norm and network.layer_norm are exclusive: set one of them to false"))
+    if OmegaConf.select(cfg, "network.actor_output_norm") and not OmegaConf.select(cfg, "network.batch_norm"):
+        checks.append((False, "network.actor_output_norm=true needs network.batch_norm=true"))
     tau = OmegaConf.select(cfg, "target_update.tau")
     if tau is not None:
         checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))

@@ -68,6 +68,7 @@ def make_actor(
     final_init: float = 3e-3,
     layer_norm: bool = False,
     bn_momentum: float = 0.1,
+    output_norm: bool = False,
 ) -> TensorDictSequential:
     """Deterministic policy mu(s): reads ``"observation"``, writes ``"action"`` within the action bounds.
 
@@ -81,6 +82,9 @@ def make_actor(
             ``batch_norm``). Default ``False``.
         bn_momentum: weight of each batch in batch norm's running statistics, which the policy acts with.
             Default ``0.1`` (PyTorch's; the paper gives none, TensorFlow-era code used 0.001).
+        output_norm: batch norm on the output layer too, before the tanh ("all layers of mu" read as
+            including the output; needs ``batch_norm``). The output layer's init then only sets where the
+            first batches' statistics start. Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -90,8 +94,12 @@ def make_actor(
         >>> actor(env.reset())["action"].shape
         torch.Size([1])
     """
+    if output_norm and not batch_norm:
+        raise ValueError("network.actor_output_norm needs network.batch_norm=true")
     net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init,
                layer_norm, bn_momentum)
+    if output_norm:
+        net.append(BatchNorm(action_spec.shape[-1], momentum=bn_momentum))
     return TensorDictSequential(
         TensorDictModule(net, in_keys=["observation"], out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),

@@ -146,3 +146,19 @@ def test_bn_momentum_sets_how_far_one_batch_moves_the_running_statistics(tmp_pat
     actor.train()
     actor(batch)
     assert torch.allclose(first.running_mean, 0.01 * batch["observation"].mean(0), atol=1e-6)
+
+
+def test_actor_output_norm_normalises_the_output_layer_before_the_tanh(cartpole_env):
+    plain = make_actor(**_specs(cartpole_env))
+    normed = make_actor(**_specs(cartpole_env), output_norm=True)
+    plain_norms, normed_norms = ([m for m in net.modules() if isinstance(m, nn.BatchNorm1d)] for net in (plain, normed))
+    assert len(normed_norms) == len(plain_norms) + 1 and normed_norms[-1].num_features == 1
+    td = cartpole_env.rollout(64, break_when_any_done=False)
+    # In train mode each batch's pre-tanh actions have mean 0 and a std near 1 (batch norm's initial scale and
+    # shift; its epsilon takes a little off), where the paper's small output init keeps them near 0.
+    pre = normed.train()(td.clone())["action_preactivation"]
+    assert torch.allclose(pre.mean(0), torch.zeros(1), atol=1e-5)
+    assert 0.9 < pre.std(0).item() < 1.05
+    assert plain.train()(td.clone())["action_preactivation"].abs().max() < 0.1
+    with pytest.raises(ValueError, match="needs network.batch_norm"):
+        make_actor(**_specs(cartpole_env), batch_norm=False, output_norm=True)

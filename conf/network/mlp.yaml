@@ -5,6 +5,7 @@ final_init: 3.0e-3        # output layers drawn uniformly in [-final_init, final
 critic_action_layer: 1    # state-only hidden layers before the action joins the critic (0: at the input)
 layer_norm: false         # LayerNorm after every hidden Linear of both networks (needs batch_norm=false)
 bn_momentum: 0.1          # weight of each batch in BN's running statistics, which acting uses (paper: not given)
+actor_output_norm: false  # BN on the actor's output layer too, before the tanh (needs batch_norm)
 actor:
   _target_: ddpg_trl.networks.make_actor
   _partial_: true
@@ -13,6 +14,7 @@ actor:
   final_init: ${..final_init}
   layer_norm: ${..layer_norm}
   bn_momentum: ${..bn_momentum}
+  output_norm: ${..actor_output_norm}
 critic:
   _target_: ddpg_trl.networks.make_critic
   _partial_: true
