@@ -159,6 +159,17 @@ def validate(cfg) -> None:
     if num_envs > 1 and cfg.n_steps > 1:
         checks.append((False, f"n_steps={cfg.n_steps} needs one env's steps in order; collector.num_envs={num_envs} "
                               "interleaves several (use collector.num_envs=1 or n_steps=1)"))
+    workers = OmegaConf.select(cfg, "collector.num_collectors", default=None)
+    if workers is not None:
+        checks.append((workers >= 1, f"collector.num_collectors must be >= 1, got {workers}"))
+        if workers >= 1 and OmegaConf.select(cfg, "collector.sync", default=False) and frames_per_batch is not None:
+            checks.append((frames_per_batch % (workers * num_envs) == 0,
+                           f"collector.frames_per_batch ({frames_per_batch}) must be a multiple of "
+                           f"collector.num_collectors x collector.num_envs ({workers * num_envs}): a synchronous "
+                           "batch holds the same number of steps of every worker's envs"))
+        if workers > 1 and cfg.n_steps > 1:
+            checks.append((False, f"n_steps={cfg.n_steps} needs one env's steps in order; collector.num_collectors="
+                                  f"{workers} interleaves several (use n_steps=1)"))
     sync = OmegaConf.select(cfg, "collector.policy_sync_every", default=0)
     checks.append((sync >= 0, f"collector.policy_sync_every must be >= 0 (0: never), got {sync}"))
     momentum = OmegaConf.select(cfg, "network.bn_momentum")

@@ -60,12 +60,18 @@ class RunState:
             "loop": self.loop.state_dict(),
             "counters": {"frames": self.loop.frames, "replay_written": self.buffer.write_count},
             "replay_pending": pending_state(self.buffer),  # n-step returns not yet complete
-            "collector": self.collector.state_dict(),
+            "collector": self._collector_state(),
             "envs": {"train": env_state(self.train_env) if self._steps_own_env() else None,
                      "eval": env_state(self.eval_env)},
             "rng": GlobalRNGState().state_dict(),
             "config": self.config,
         }
+
+    def _collector_state(self) -> Any:
+        try:
+            return self.collector.state_dict()
+        except NotImplementedError:  # TorchRL's torch.distributed collectors keep none
+            return None
 
     def load_state_dict(self, state: dict[str, Any]) -> list[str]:
         """Restore a checkpoint written by :meth:`state_dict` (and the replay journal beside it).
@@ -80,17 +86,19 @@ class RunState:
         self.journal.restore(self.buffer, state["counters"]["replay_written"])
         set_pending_state(self.buffer, state["replay_pending"])
         collector = state["collector"]
-        # Collectors that take options (TorchRL's single-process one) are told that the policy's weights may be
-        # absent (checkpoints from before this format left them out: the learner holds them).
-        params = inspect.signature(self.collector.load_state_dict).parameters.values()
-        takes_strict = any(p.name == "strict" or p.kind is p.VAR_KEYWORD for p in params)
-        kwargs = {"strict": False} if takes_strict and "policy_state_dict" not in collector else {}
-        self.collector.load_state_dict(collector, **kwargs)
+        if collector is not None:
+            # Collectors that take options (TorchRL's single-process one) are told that the policy's weights may
+            # be absent (checkpoints from before this format left them out: the learner holds them).
+            params = inspect.signature(self.collector.load_state_dict).parameters.values()
+            takes_strict = any(p.name == "strict" or p.kind is p.VAR_KEYWORD for p in params)
+            kwargs = {"strict": False} if takes_strict and "policy_state_dict" not in collector else {}
+            self.collector.load_state_dict(collector, **kwargs)
         exact = state["envs"]["train"] is not None and getattr(self.collector, "resumes_mid_episode", False)
         if exact and self._steps_own_env():
             set_env_state(self.train_env, state["envs"]["train"])
         else:
-            self.collector.reset()
+            if hasattr(self.collector, "reset"):  # not in every collector's API: Ray's workers start afresh
+                self.collector.reset()
             notes.append("this collector or environment cannot be restored mid-episode: a new episode starts")
         if state["envs"]["eval"] is not None:
             set_env_state(self.eval_env, state["envs"]["eval"])

@@ -11,6 +11,7 @@ import copy
 import gc
 import shutil
 import sys
+import warnings
 from pathlib import Path
 
 import hydra
@@ -40,6 +41,9 @@ MOVED_KEYS = {"trainer.update_order": "learner.update_order", "trainer.final_lr_
               "trainer.video_every": "evaluator.video_every", "trainer.video_size": "evaluator.video_size",
               "trainer.eval_episodes": None}
 RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints")  # a directory holding these holds a run
+# conf/hydra/launcher/ray.yaml fills in the Ray launcher's own schema of the same name on purpose (so that
+# hydra/launcher=ray is ours); Hydra warns three times per job that such matching is deprecated.
+warnings.filterwarnings("ignore", message=r"\n'hydra/launcher/ray' is validated against ConfigStore schema")
 
 
 @hydra.main(config_path=str(config_dir()), config_name="config", version_base=None)

@@ -135,6 +135,9 @@ class DDPGTrainer:
                 bar.update(frames)
                 if self._stop_signal is not None:
                     self._stop(previous_handlers)
+                if self.frames >= self.total_frames:
+                    break  # not asking for one more batch: a finished Ray collector shuts its workers down,
+                           # and the final checkpoint still reads their state
             if self.frames != self._last_eval_frames:
                 result = self.evaluate()
                 self._show(bar)

@@ -8,6 +8,8 @@ ray:
     address: null
     num_cpus: ${ddpg_trl.cores:}
     include_dashboard: false
+    _system_config:
+      worker_niceness: 0  # Ray's default, 15, starves its workers whenever anything else runs
   remote:
     num_cpus: ${ddpg_trl.cores_per_job:${threads}}
     max_calls: 1  # a fresh worker process per job: no torch threads or env state carried between runs
