@@ -169,15 +169,14 @@ def env_step_seconds(s: dict, steps: int = 2000) -> tuple[float, int, int]:
     from dm_control import suite
 
     env = suite.load(*TASK, task_kwargs={"random": 0})
-    flat = _flat_observation
     ts = env.reset()
-    obs_dim, act_dim = flat(ts).size, env.action_spec().shape[0]
+    obs_dim, act_dim = _flat_observation(ts).size, env.action_spec().shape[0]
     actor, _ = _plain_networks(obs_dim, act_dim, s)
     actor.eval()
     start = time.perf_counter()
     for _ in range(steps):
         with torch.no_grad():
-            action = actor(torch.from_numpy(flat(ts))[None])[0].numpy()
+            action = actor(torch.from_numpy(_flat_observation(ts))[None])[0].numpy()
         ts = env.step(action)
         if ts.last():
             ts = env.reset()

@@ -110,12 +110,12 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     run_dir = Path(cfg.run_dir)
 
     make_env = instantiate(cfg.env)
-    num_envs = cfg.collector.get("num_envs", 1)
-    train_env_fn = TrainEnvFactory(make_env, seed=cfg.seed, num_envs=num_envs)
-    train_env = train_env_fn()
-    if cfg.collector.get("num_collectors"):  # several workers, each with envs of its own seeds
-        train_env_fn = [train_env_fn, *(TrainEnvFactory(make_env, seed=cfg.seed + k * num_envs, num_envs=num_envs)
-                                        for k in range(1, cfg.collector.num_collectors))]
+    num_envs, workers = cfg.collector.get("num_envs", 1), cfg.collector.get("num_collectors")
+    # A factory per worker of a multi-worker collector (one otherwise), each with envs of its own seeds.
+    factories = [TrainEnvFactory(make_env, seed=cfg.seed + k * num_envs, num_envs=num_envs)
+                 for k in range(workers or 1)]
+    train_env = factories[0]()
+    train_env_fn = factories if workers else factories[0]
     eval_env = make_env(seed=cfg.seed + EVAL_SEED_OFFSET)
 
     # Specs of one env (the training env's carry a batch dimension when it steps several).

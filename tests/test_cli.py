@@ -1,6 +1,5 @@
 """The command line as a user runs it: `python -m ddpg_trl.train` and `python -m ddpg_trl.evaluate`."""
 
-import importlib.util
 import json
 import os
 
@@ -8,7 +7,7 @@ import pytest
 import torch
 
 from ddpg_trl.metrics import read_metrics
-from tests.conftest import TINY, run_module
+from tests.conftest import TINY, needs_ray, run_module
 
 
 def _train(tmp_path, *args, name="run"):
@@ -80,9 +79,7 @@ def test_dm_control_task_runs_end_to_end(tmp_path):
     (None, f"Joblib.Parallel(n_jobs={len(os.sched_getaffinity(0))}"),
     ("submitit_local", "Submitit 'local' sweep"),
     # A local Ray started by the launcher, with as many CPUs as this process may use.
-    pytest.param("ray", f"'num_cpus': {len(os.sched_getaffinity(0))}", marks=pytest.mark.skipif(
-        importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
-        reason="Hydra's Ray launcher is not installed (pip install -e '.[ray]')")),
+    pytest.param("ray", f"'num_cpus': {len(os.sched_getaffinity(0))}", marks=needs_ray),
 ])
 def test_multirun_sweep_gives_each_run_its_directory(tmp_path, launcher, banner):
     choice = [f"hydra/launcher={launcher}"] if launcher else []

@@ -2,16 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
-
-import pytest
 import torch
 
-from tests.conftest import build
+from tests.conftest import build, needs_ray
 from tests.test_run_state import train_and_resume_with_a_new_episode
-
-needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                               reason="Ray is not installed (pip install -e '.[ray]')")
 
 
 @needs_ray
