@@ -223,12 +223,12 @@ def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> 
             buffer.extend(batch.reshape(-1))
             spent["collect"] += t1 - t0
             spent["extend"] += time.perf_counter() - t1
-            for _ in range(batch.numel()):
-                t2 = time.perf_counter()
-                sample = buffer.sample()
+            t2 = time.perf_counter()
+            samples = trainer.sample_minibatches(batch.numel())  # as the loop draws them
+            spent["sample"] += time.perf_counter() - t2
+            for sample in samples:
                 t3 = time.perf_counter()
                 learner.update(sample)
-                spent["sample"] += t3 - t2
                 spent["update"] += time.perf_counter() - t3
             frames += batch.numel()
         collector.shutdown()

@@ -170,6 +170,9 @@ def validate(cfg) -> None:
         if workers > 1 and cfg.n_steps > 1:
             checks.append((False, f"n_steps={cfg.n_steps} needs one env's steps in order; collector.num_collectors="
                                   f"{workers} interleaves several (use n_steps=1)"))
+    ahead = OmegaConf.select(cfg, "trainer.sample_ahead")
+    if ahead is not None:
+        checks.append((ahead >= 1, f"trainer.sample_ahead must be >= 1 (1: one draw per update), got {ahead}"))
     sync = OmegaConf.select(cfg, "collector.policy_sync_every", default=0)
     checks.append((sync >= 0, f"collector.policy_sync_every must be >= 0 (0: never), got {sync}"))
     momentum = OmegaConf.select(cfg, "network.bn_momentum")

@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 
-from ddpg_trl.loss import module_mode
+from ddpg_trl.loss import ModeSwitch
 
 UPDATE_ORDERS = ("sequential", "joint")
 
@@ -60,6 +60,7 @@ class DDPGLearner:
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.updates = 0
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
+        self._modes = ModeSwitch(actor, critic)
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
         wrap = torch.compile if compile else (lambda f: f)
         if update_order == "joint":
@@ -81,7 +82,7 @@ class DDPGLearner:
         Raises:
             NonFiniteError: if a loss is NaN or infinite (the network it belongs to is not updated).
         """
-        with module_mode(True, self.actor, self.critic):
+        with self._modes.mode(True):
             if self.update_order == "joint":
                 out = self._joint(batch)
                 values = {"loss/critic": self._finite("loss/critic", out["loss_value"]),

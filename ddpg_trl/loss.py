@@ -19,8 +19,55 @@ from torchrl.objectives import DDPGLoss
 from torchrl.objectives.value import TD0Estimator
 
 
-@contextlib.contextmanager
-def module_mode(training: bool, *modules: nn.Module) -> Iterator[None]:
+class ModeSwitch:
+    """Train/eval mode and batch statistics for a fixed set of modules, gathered once.
+
+    The update switches modes several times per step; walking the module trees each time cost about 0.2 ms
+    an update on a CPU. :func:`module_mode` and :func:`batch_statistics` are the one-off forms.
+
+    Args:
+        *modules: the root modules (all their children are switched too).
+
+    Example:
+        >>> net = nn.BatchNorm1d(3).eval()
+        >>> modes = ModeSwitch(net)
+        >>> with modes.mode(True):
+        ...     assert net.training
+        >>> net.training
+        False
+    """
+
+    def __init__(self, *modules: nn.Module) -> None:
+        self.modules = [m for root in modules for m in root.modules()]
+        self.norms = [m for m in self.modules if isinstance(m, _BatchNorm)]
+
+    @contextlib.contextmanager
+    def mode(self, training: bool) -> Iterator[None]:
+        """Every module in train (``True``: batch statistics) or eval mode; each one's mode restored after."""
+        saved = [m.training for m in self.modules]
+        for m in self.modules:
+            m.training = training  # what nn.Module.train sets (none of these modules overrides train)
+        try:
+            yield
+        finally:
+            for m, was_training in zip(self.modules, saved):
+                m.training = was_training
+
+    @contextlib.contextmanager
+    def batch_statistics(self) -> Iterator[None]:
+        """Every batch-norm layer normalises with the batch's own statistics and records nothing."""
+        saved = [(m.training, m.track_running_stats) for m in self.norms]
+        for m in self.norms:
+            # Train mode without tracking: torch passes no running buffers, so it uses and records nothing.
+            m.training, m.track_running_stats = True, False
+        try:
+            yield
+        finally:
+            for m, (training, track) in zip(self.norms, saved):
+                m.training, m.track_running_stats = training, track
+
+
+def module_mode(training: bool, *modules: nn.Module) -> contextlib.AbstractContextManager[None]:
     """Put ``modules`` (and all their children) in train or eval mode, then restore each one's mode.
 
     Args:
@@ -34,18 +81,10 @@ def module_mode(training: bool, *modules: nn.Module) -> Iterator[None]:
         >>> net.training
         False
     """
-    saved = [(m, m.training) for root in modules for m in root.modules()]
-    for root in modules:
-        root.train(training)
-    try:
-        yield
-    finally:
-        for module, was_training in saved:
-            module.training = was_training
+    return ModeSwitch(*modules).mode(training)
 
 
-@contextlib.contextmanager
-def batch_statistics(*modules: nn.Module) -> Iterator[None]:
+def batch_statistics(*modules: nn.Module) -> contextlib.AbstractContextManager[None]:
     """Normalise with each batch's own statistics without recording them: every batch-norm layer of
     ``modules`` runs in train mode with its running buffers (and their counter) left as they are.
 
@@ -57,17 +96,7 @@ def batch_statistics(*modules: nn.Module) -> Iterator[None]:
         >>> net.running_mean.abs().max().item(), net.training
         (0.0, False)
     """
-    norms = [m for root in modules for m in root.modules() if isinstance(m, _BatchNorm)]
-    saved = [(m, m.training, m.track_running_stats) for m in norms]
-    for m in norms:
-        # Train mode without tracking: torch passes no running buffers, so it uses and records nothing.
-        m.train(True)
-        m.track_running_stats = False
-    try:
-        yield
-    finally:
-        for m, training, track in saved:
-            m.training, m.track_running_stats = training, track
+    return ModeSwitch(*modules).batch_statistics()
 
 
 TARGET_STATISTICS = ("batch", "running")
@@ -91,10 +120,12 @@ class TargetTD0Estimator(TD0Estimator):
                              f"got {target_statistics!r}")
         super().__init__(**kwargs)
         self.target_statistics, self.target_bounds = target_statistics, target_bounds
+        self._modes = None  # gathered at the first estimate (the value network may be set after construction)
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
-        mode = (batch_statistics(self.value_network) if self.target_statistics == "batch"
-                else module_mode(False, self.value_network))
+        if self._modes is None:
+            self._modes = ModeSwitch(self.value_network)
+        mode = self._modes.batch_statistics() if self.target_statistics == "batch" else self._modes.mode(False)
         with mode:
             target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
                                             **kwargs)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import signal
 import time
+import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,11 @@ class DDPGTrainer:
             (``collector.update_policy_weights_()``): a collector in another process acts with a copy of the
             policy, which learns nothing until it is sent; an in-process collector acts with the trainer's own
             (0: never sent).
+        sample_ahead: at most this many of a batch's minibatches are drawn from the replay in one call. A
+            uniform sampler then makes the same draws as one call per update, for a fraction of the cost
+            (0.3 ms of a paper-preset update on a CPU); a random augmentation of the batch then draws its
+            shifts in another order. 1 draws one per update, for a sampler whose priorities change with every
+            update.
         progress: show a tqdm progress bar.
         device: where sampled batches are moved to (the learner's networks live there).
         reward_range: ``[low, high]`` of the task's every reward (``None``: unbounded). When the critic's mean
@@ -78,7 +84,7 @@ class DDPGTrainer:
     def __init__(self, *, collector, buffer, learner, exploration, evaluator, run_state, metrics: MetricsWriter,
                  total_frames: int, init_random_frames: int, eval_every: int, checkpoint_every: int,
                  utd_ratio: float = 1.0, log_every: int = 1000, policy_sync_every: int = 0,
-                 progress: bool = True, device: str = "cpu",
+                 sample_ahead: int = 16, progress: bool = True, device: str = "cpu",
                  reward_range: list[float] | None = None, q_range_tolerance: float = 0.05,
                  gamma: float = 0.99) -> None:
         self.collector, self.buffer, self.learner = collector, buffer, learner
@@ -89,6 +95,7 @@ class DDPGTrainer:
         self.eval_every, self.checkpoint_every = eval_every, checkpoint_every
         self.utd_ratio, self.log_every, self.progress, self.device = utd_ratio, log_every, progress, device
         self.policy_sync_every, self._synced_at = policy_sync_every, 0  # the learner's update count then
+        self.sample_ahead = sample_ahead
         self.q_guard = QRangeGuard(reward_range, gamma, q_range_tolerance)
         self.frames = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames, self._fps = float("nan"), None, float("nan")
@@ -165,14 +172,23 @@ class DDPGTrainer:
         self._owed_updates += frames * self.utd_ratio
         self.learner.set_frames(self.frames)
         while self._owed_updates >= 1:
-            # Replay lives on the host (pixel frames would not fit a GPU); batches go to the device.
-            batch = self.buffer.sample().to(self.device, non_blocking=True)
-            for name, value in self.learner.update(batch).items():
-                self._losses[name].append(value)
-            self._owed_updates -= 1
+            n = min(int(self._owed_updates), self.sample_ahead)
+            for batch in self.sample_minibatches(n):
+                for name, value in self.learner.update(batch).items():
+                    self._losses[name].append(value)
+            self._owed_updates -= n
         if self.policy_sync_every and self.learner.updates - self._synced_at >= self.policy_sync_every:
             self.collector.update_policy_weights_()
             self._synced_at = self.learner.updates
+
+    def sample_minibatches(self, n: int) -> tuple[TensorDictBase, ...]:
+        """``n`` minibatches of ``buffer.batch_size`` from one draw of ``n`` times that size."""
+        size = self.buffer.batch_size
+        with warnings.catch_warnings():  # the buffer warns that the size differs from its batch_size
+            warnings.filterwarnings("ignore", message="Got conflicting batch_sizes", category=UserWarning)
+            batch = self.buffer.sample(n * size) if n > 1 else self.buffer.sample()
+        # Replay lives on the host (pixel frames would not fit a GPU); batches go to the device.
+        return batch.to(self.device, non_blocking=True).split(size)
 
     def _log(self, bar) -> None:
         """Log the losses' means since the last log, frames/s and counters; check the critic's range."""

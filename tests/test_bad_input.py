@@ -108,6 +108,8 @@ CASES = [
      ["collector.frames_per_batch (5) must be a multiple of collector.num_collectors x collector.num_envs (2)"]),
     ("n-step returns over several workers", "train", ["+task=pendulum", "collector=distributed", "n_steps=3"], None,
      ["n_steps=3 needs one env's steps in order; collector.num_collectors=2 interleaves several"]),
+    ("no minibatch per draw", "train", ["+task=pendulum", "trainer.sample_ahead=0"], None,
+     ["trainer.sample_ahead must be >= 1 (1: one draw per update), got 0"]),
     ("batch-norm momentum out of range", "train", ["+task=pendulum", "network.bn_momentum=0"], None,
      ["network.bn_momentum must lie in (0, 1], got 0"]),
     ("output batch norm without batch norm", "train",

@@ -149,24 +149,31 @@ def test_actor_loss_does_not_reach_the_critic_and_critic_loss_does_not_reach_the
     assert any(g is not None and g.any() for g in from_critic_loss[len(actor_params):])
 
 
-@pytest.mark.parametrize("experiment, tau", [("paper", 0.001), ("modern", 0.005)])
-def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau):
+@pytest.mark.parametrize("experiment, tau, loaded", [("paper", 0.001, False), ("modern", 0.005, False),
+                                                     ("paper", 0.001, True)])
+def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau, loaded):
     trainer = build(tmp_path, f"experiment={experiment}")
+    if loaded:  # a resumed run: another run's checkpoint loaded into the networks the updater blends
+        other = build(tmp_path / "other", f"experiment={experiment}", "seed=1")
+        fill(other)
+        other.learner.update(other.buffer.sample())
+        trainer.learner.load_state_dict(other.learner.state_dict())
     batch = fill(trainer)
     loss = trainer.learner.loss
-    online_before = loss.value_network_params.detach().clone()
-    target_before = loss.target_value_network_params.clone()
-    trainer.learner.update(batch)
-    online_after = loss.value_network_params.detach()
-    target_after = loss.target_value_network_params
-    # weights and batch-norm statistics alike (integer counters are copied)
-    expected = target_before.apply(lambda t, o: (1 - tau) * t + tau * o if t.is_floating_point() else o,
-                                   online_after)
-    for key, value in expected.items(True, True):
-        assert torch.allclose(target_after.get(key), value, atol=1e-7), key
-    # the gradient step did move the online critic, so the check above is not vacuous
-    assert any(not torch.equal(online_before.get(k), online_after.get(k))
-               for k in online_after.keys(True, True))
+    for name in ("value_network_params", "actor_network_params"):
+        online_before = getattr(loss, name).detach().clone()
+        target_before = getattr(loss, f"target_{name}").clone()
+        trainer.learner.update(batch)
+        online_after = getattr(loss, name).detach()
+        target_after = getattr(loss, f"target_{name}")
+        # weights and batch-norm statistics alike (integer counters are copied)
+        expected = target_before.apply(lambda t, o: (1 - tau) * t + tau * o if t.is_floating_point() else o,
+                                       online_after)
+        for key, value in expected.items(True, True):
+            assert torch.allclose(target_after.get(key), value, atol=1e-7), (name, key)
+        # the gradient step did move the online network, so the check above is not vacuous
+        assert any(not torch.equal(online_before.get(k), online_after.get(k))
+                   for k in online_after.keys(True, True))
 
 
 def test_update_reports_finite_losses(tmp_path):

@@ -114,6 +114,23 @@ def test_the_learner_updates_alone_and_its_state_round_trips(tmp_path):
         assert torch.equal(p, q)
 
 
+@pytest.mark.parametrize("overrides", [["experiment=paper"], ["experiment=modern_pixels", "buffer.transform=null"]])
+def test_a_batchs_minibatches_drawn_in_one_call_are_the_ones_drawn_one_at_a_time(tmp_path, overrides):
+    """The loop draws a batch's minibatches together (trainer.sample_ahead): the same transitions, in the same
+    order, as one draw per update, from the state buffer and the pixel frame buffer alike, so the learning
+    curves do not change (a random augmentation of the batch draws its shifts in another order)."""
+    trainer = build(tmp_path, *overrides, "buffer.batch_size=8")
+    fill(trainer, frames=200)
+    torch.manual_seed(3)
+    together = trainer.sample_minibatches(3)
+    torch.manual_seed(3)
+    apart = [trainer.buffer.sample() for _ in range(3)]
+    assert [b.batch_size for b in together] == [torch.Size([8])] * 3
+    for a, b in zip(together, apart):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        assert all(torch.equal(a.get(k), b.get(k)) for k in a.keys(True, True))
+
+
 @pytest.mark.parametrize("order", ["sequential", "joint"])
 def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
     eager = build(tmp_path / "eager", "experiment=modern", "network.hidden_sizes=[32,32]",

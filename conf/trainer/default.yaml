@@ -7,6 +7,7 @@ eval_every: ${eval_every}
 checkpoint_every: ${checkpoint_every}
 utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
 log_every: 1000           # frames between logged loss averages and frames/s
+sample_ahead: 16           # minibatches drawn from the replay in one call (1: one per update)
 policy_sync_every: ${oc.select:collector.policy_sync_every,0}  # the collector node's (0: never)
 progress: ${progress}
 device: ${device}           # sampled batches go here (the networks live there)
