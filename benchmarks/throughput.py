@@ -110,7 +110,9 @@ def _plain_networks(obs_dim: int, act_dim: int, s: dict):
             super().__init__()
             self.first = nn.Sequential(*([nn.BatchNorm1d(obs_dim)] if s["batch_norm"] else []),
                                        *body([obs_dim, h1]))
-            self.rest = nn.Sequential(nn.Linear(h1 + act_dim, h2), nn.ReLU(), nn.Linear(h2, 1))
+            # batch norm stops where the action joins (the paper); LayerNorm goes on, as in the presets
+            joint = [nn.LayerNorm(h2)] if s["layer_norm"] else []
+            self.rest = nn.Sequential(nn.Linear(h1 + act_dim, h2), *joint, nn.ReLU(), nn.Linear(h2, 1))
 
         def forward(self, obs, action):
             return self.rest(torch.cat([self.first(obs), action], -1))
