@@ -48,6 +48,9 @@ VARIANTS = {
     "modern num_envs=8": ["experiment=modern", "collector.num_envs=8", "collector.frames_per_batch=40"],
     "modern async": ["experiment=modern", "collector=async"],
     "paper async": ["experiment=paper", "collector=async"],
+    # two worker processes (pip install -e ".[ray]" for the first)
+    "modern distributed (ray)": ["experiment=modern", "collector=distributed"],
+    "modern distributed (torch)": ["experiment=modern", "collector=distributed_torch"],
 }
 PRESETS = ("paper", "modern", "modern_ln", "modern_plus")
 

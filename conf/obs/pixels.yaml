@@ -8,3 +8,5 @@ defaults:
 obs: pixels
 buffer:
   batch_size: 16
+trainer:
+  sample_ahead: 1  # one draw per update: a pixel batch's copying dwarfs a draw's overhead, and 10 together ran 21% slower
