@@ -229,7 +229,8 @@ def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> 
             spent["collect"] += t1 - t0
             spent["extend"] += time.perf_counter() - t1
             t2 = time.perf_counter()
-            samples = trainer.sample_minibatches(batch.numel())  # as the loop draws them
+            # one draw per batch, as the loop makes it (the presets' 10 frames are within sample_ahead)
+            samples = trainer.sample_minibatches(batch.numel())
             spent["sample"] += time.perf_counter() - t2
             for sample in samples:
                 t3 = time.perf_counter()

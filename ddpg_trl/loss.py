@@ -120,7 +120,9 @@ class TargetTD0Estimator(TD0Estimator):
                              f"got {target_statistics!r}")
         super().__init__(**kwargs)
         self.target_statistics, self.target_bounds = target_statistics, target_bounds
-        self._modes = None  # gathered at the first estimate (the value network may be set after construction)
+        # The value network's modules, gathered at the first estimate (TorchRL lets an estimator be built
+        # without a value network).
+        self._modes = None
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
         if self._modes is None:

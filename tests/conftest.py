@@ -16,12 +16,12 @@ os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.pop("WANDB_API_KEY", None)
 
 REPO = Path(__file__).resolve().parent.parent
-# Tiny budgets shared by CLI runs: a few seconds each.
 # Ray's tests (collectors and Hydra's launcher, both from the ray extra, which the test extra installs).
 needs_ray = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None or importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
     reason="Ray or Hydra's Ray launcher is not installed (pip install -e '.[ray]')")
 
+# Tiny budgets shared by CLI runs: a few seconds each.
 TINY = ["total_frames=300", "init_random_frames=100", "eval_every=200", "eval_episodes=1",
         "checkpoint_every=200", "progress=false", "buffer.batch_size=16", "trainer.log_every=100"]
 
