@@ -17,6 +17,8 @@ defaults:
   - override hydra/launcher: local   # joblib, jobs sized to the cores (conf/hydra/launcher/local.yaml)
 
 reward_range: [0.0, 1.0]   # every dm_control task's rewards lie in [0, 1]; Gymnasium task files set theirs
+# What one agent step can pay: an action repeated k times (env.frame_skip, env.action_repeat) sums k rewards.
+step_reward_range: ${ddpg_trl.repeated:${reward_range},${oc.select:env.frame_skip,1},${oc.select:env.action_repeat,1}}
 seed: 0
 total_frames: 1_000_000
 init_random_frames: 5_000

@@ -48,6 +48,8 @@ class TrainConfig:
 
     task_name: Optional[str] = None  # set by the task file; None means no task was chosen
     reward_range: Optional[list[float]] = None  # [low, high] of the task's every reward; null where unbounded
+    # The same per agent step (conf/config.yaml derives it): an action repeated k times sums k rewards.
+    step_reward_range: Optional[list[float]] = None
     preset: str = "paper"  # set by the experiment file: the name reports group runs by
     ablation: str = "none"  # set by an ablation file (+ablation=NAME)
     obs: str = "state"  # set by the obs file: state, pixels or pixels_state
@@ -106,7 +108,17 @@ def _cores_per_job(threads: int) -> int:
     return max(1, min(int(threads), _cores()))
 
 
-for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.parallel_jobs", _parallel_jobs),
+def _repeated(reward_range, *repeats):
+    # The range of a reward summed over an action's repeats (frame_skip, action_repeat: absent ones are 1).
+    if reward_range is None:
+        return None
+    k = 1
+    for repeat in repeats:
+        k *= int(repeat)
+    return [float(r) * k for r in reward_range]
+
+
+for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.repeated", _repeated), ("ddpg_trl.parallel_jobs", _parallel_jobs),
                          ("ddpg_trl.cores", _cores), ("ddpg_trl.cores_per_job", _cores_per_job)):
     if not OmegaConf.has_resolver(_name):
         OmegaConf.register_new_resolver(_name, _resolver)

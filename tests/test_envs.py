@@ -9,7 +9,7 @@ from torchrl.envs.utils import step_mdp
 
 from ddpg_trl.config import available_tasks
 from ddpg_trl.envs import make_dmcontrol_env, make_gym_env
-from tests.conftest import compose_config
+from tests.conftest import build, compose_config
 
 
 @pytest.mark.parametrize(
@@ -114,3 +114,18 @@ def test_rewards_lie_in_the_task_files_reward_range(task):
     rewards = env.rollout(300, break_when_any_done=False)["next", "reward"]  # random actions, over resets
     low, high = cfg.reward_range
     assert low <= rewards.min().item() and rewards.max().item() <= high
+
+
+@pytest.mark.parametrize("overrides", [["env.frame_skip=4"],
+                                       ["obs=pixels", "env.action_repeat=4", "env.frame_stack=4"]])
+def test_a_repeated_action_is_paid_its_repeats_rewards_and_the_guard_knows(tmp_path, overrides):
+    # An action repeated 4 times sums 4 rewards: the divergence guard and modern_plus's target clamp must
+    # allow 4 / (1 - gamma), or a critic that has learnt the truth is flagged and clamped.
+    cfg = compose_config(["+task=cartpole_balance", *overrides])
+    assert list(cfg.step_reward_range) == [0.0, 4.0]
+    env = instantiate(cfg.env)(seed=0)
+    rewards = env.rollout(20)["next", "reward"]  # balance starts upright: nearly 1 per simulator step
+    assert 1.0 < rewards.max().item() <= 4.0
+    trainer = build(tmp_path, "experiment=modern_plus", *overrides, task="cartpole_balance")
+    assert trainer.q_guard.bounds == pytest.approx((0.0, 400.0))
+    assert list(trainer.learner.loss.value_estimator.target_bounds) == pytest.approx([0.0, 400.0])

@@ -11,6 +11,6 @@ sample_ahead: 16           # minibatches drawn from the replay in one call (1: o
 policy_sync_every: ${oc.select:collector.policy_sync_every,0}  # the collector node's (0: never)
 progress: ${progress}
 device: ${device}           # sampled batches go here (the networks live there)
-reward_range: ${reward_range}  # the critic's mean Q is checked against reward_range / (1 - gamma); null: never
+reward_range: ${step_reward_range}  # the critic's mean Q is checked against reward_range / (1 - gamma); null: never
 q_range_tolerance: 0.05    # slack of that check, as a fraction of the range's width
 gamma: ${loss.gamma}
