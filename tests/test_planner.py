@@ -144,6 +144,48 @@ def test_the_cheetah_cost_reads_the_speed_its_reward_is_made_of():
     assert forwards > 0 and backwards > 0  # both sides of the surrogate were compared
 
 
+@pytest.mark.parametrize("task, domain, name", [("walker_walk", "walker", "walk"), ("walker_run", "walker", "run")])
+def test_the_walker_cost_is_minus_its_reward_from_state_and_sensors(task, domain, name):
+    """Along a random episode (the walker falls and lies on the ground), the cost read from the state and its
+    sensors is exactly minus the task's reward, standing, falling or lying."""
+    from ddpg_trl.baselines.costs import make_cost
+
+    env = suite.load(domain, name, task_kwargs={"random": 0})
+    env.reset()
+    cost = make_cost(task, env.physics)
+    rng = np.random.default_rng(0)
+    spec = env.action_spec()
+    rewards = []
+    for _ in range(200):
+        reward = env.step(rng.uniform(spec.minimum, spec.maximum)).reward
+        data = env.physics.data
+        x = np.concatenate([data.qpos, data.qvel, data.act])
+        assert -cost.running(x, np.zeros(spec.shape), data.sensordata.copy()) == pytest.approx(reward, abs=1e-9)
+        rewards.append(reward)
+    assert max(rewards) > 3 * min(rewards)  # the walker fell: standing and lying were both compared
+
+
+def test_the_finger_spin_cost_is_lowest_exactly_where_the_reward_is_paid():
+    """Spun by hand at a range of hinge speeds, the cost reaches its floor of -1 exactly where the task pays
+    its reward (15 rad/s or faster, negative direction), and falls as the spin gets faster before that."""
+    from ddpg_trl.baselines.costs import make_cost
+
+    env = suite.load("finger", "spin", task_kwargs={"random": 0})
+    env.reset()
+    cost = make_cost("finger_spin", env.physics)
+    physics = env.physics
+    hinge = physics.model.name2id("hinge", "joint")
+    values = []
+    for speed in (0.0, -5.0, -10.0, -14.9, -15.1, -30.0):
+        with physics.reset_context():
+            physics.data.qvel[physics.model.jnt_dofadr[hinge]] = speed
+        x = np.concatenate([physics.data.qpos, physics.data.qvel, physics.data.act])
+        value = float(cost.running(x, np.zeros(env.action_spec().shape)))
+        assert (value == -1.0) == (env.task.get_reward(physics) == 1.0)
+        values.append(value)
+    assert values == sorted(values, reverse=True) and values[-1] == values[-2] == -1.0
+
+
 @pytest.mark.parametrize("name", ["ilqg", "mppi"])
 def test_planning_leaves_the_evaluated_environment_untouched(name):
     """Only the executed action moves the simulator: planning reads its state and changes nothing."""

@@ -16,6 +16,7 @@ tasks draw their goal at reset (reacher's target).
 from __future__ import annotations
 
 import copy
+from functools import partial
 
 import mujoco
 import numpy as np
@@ -129,6 +130,56 @@ class CheetahRunCost:
         return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
 
 
+class WalkerCost:
+    """Minus dm_control's walker reward (stand, walk and run share it; smooth, exact, no surrogate): standing
+    (the torso above 1.2 m, a tolerance with a 0.6 m margin) and upright, times moving at the task's speed (the
+    centre of mass's horizontal velocity, a sensor). The torso's height and tilt come from the root joints:
+    height ``z0 + rootz``, and ``cos(rooty)`` for the projection of its z axis on the world's."""
+
+    uses_sensors = True
+    stand_height = 1.2
+
+    def __init__(self, physics, move_speed: float) -> None:
+        model = physics.model.ptr
+        self.move_speed = move_speed
+        self.rootz, self.rooty = _address(model, "qpos", "rootz"), _address(model, "qpos", "rooty")
+        self.base_height = float(model.body_pos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso"), 2])
+        self.speed = _address(model, "sensor", "torso_subtreelinvel")  # its x component first
+
+    def running(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
+        del U
+        standing = rewards.tolerance(self.base_height + X[..., self.rootz], bounds=(self.stand_height, np.inf),
+                                     margin=self.stand_height / 2)
+        stand = (3 * standing + (1 + np.cos(X[..., self.rooty])) / 2) / 4
+        if self.move_speed == 0:
+            return -stand
+        move = rewards.tolerance(S[..., self.speed], bounds=(self.move_speed, np.inf), margin=self.move_speed / 2,
+                                 value_at_margin=0.5, sigmoid="linear")
+        return -stand * (5 * move + 1) / 6
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
+
+
+class FingerSpinCost:
+    """Surrogate of finger spin's reward (1 while the spinner's hinge turns at 15 rad/s or faster, negative
+    direction, else 0): the hinge's velocity over 15, floored at -1, so a plan that spins it faster but not
+    yet fast enough still scores better."""
+
+    uses_sensors = False
+    spin_velocity = 15.0
+
+    def __init__(self, physics) -> None:
+        self.hinge = physics.model.ptr.nq + _address(physics.model.ptr, "qvel", "hinge")  # x = [qpos, qvel, act]
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        del U
+        return np.maximum(X[..., self.hinge], -self.spin_velocity) / self.spin_velocity
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return self.running(X, None)
+
+
 # task_name -> cost class; a task not listed has no planner yet.
 COSTS = {
     "cartpole_swingup": CartpoleCost,
@@ -137,6 +188,9 @@ COSTS = {
     "reacher_easy": ReacherCost,
     "reacher_hard": ReacherCost,
     "cheetah_run": CheetahRunCost,
+    "walker_walk": partial(WalkerCost, move_speed=1.0),
+    "walker_run": partial(WalkerCost, move_speed=8.0),
+    "finger_spin": FingerSpinCost,
 }
 
 
