@@ -28,13 +28,14 @@ def test_ddpg_beats_the_random_policy_on_pendulum(tmp_path):
 def test_the_paper_preset_leaves_the_action_bounds_and_beats_a_constant_action(tmp_path):
     # A constant action at either bound scores 75 on cartpole_swingup and the random policy 27. Before the
     # preset's target-pass, weight-decay and OU choices (docs/paper_preset.md) every seed sat at 75 from its
-    # first evaluation on; with them every seed measured passed 100 by 20k frames.
+    # first evaluation on; with them every seed of the benchmark passed 100 by its first, at 10k frames
+    # (106-149 over seeds 0-4, benchmarks/README.md#the-paper-preset), 5000 updates after the warm-up.
     run_dir = tmp_path / "run"
-    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", "seed=0", "total_frames=20000",
-                      "eval_every=20000", "eval_episodes=2", "logger=none", "progress=false",
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", "seed=0", "total_frames=10000",
+                      "eval_every=10000", "eval_episodes=2", "logger=none", "progress=false",
                       f"hydra.run.dir={run_dir}", cwd=tmp_path, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
     final = [r for r in read_metrics(run_dir) if "eval/return_mean" in r][-1]
-    assert final["frames"] == 20000
+    assert final["frames"] == 10000
     assert final["eval/return_mean"] > 100, final
     assert 0 <= final["eval/q_mean"] <= 100  # the critic within what rewards in [0, 1] allow
