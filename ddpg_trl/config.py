@@ -8,6 +8,7 @@ mode rejects unknown keys inside them as well.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from dataclasses import dataclass, field
@@ -112,14 +113,13 @@ def _repeated(reward_range, *repeats):
     # The range of a reward summed over an action's repeats (frame_skip, action_repeat: absent ones are 1).
     if reward_range is None:
         return None
-    k = 1
-    for repeat in repeats:
-        k *= int(repeat)
+    k = math.prod(int(repeat) for repeat in repeats)
     return [float(r) * k for r in reward_range]
 
 
-for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.repeated", _repeated), ("ddpg_trl.parallel_jobs", _parallel_jobs),
-                         ("ddpg_trl.cores", _cores), ("ddpg_trl.cores_per_job", _cores_per_job)):
+for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.repeated", _repeated),
+                         ("ddpg_trl.parallel_jobs", _parallel_jobs), ("ddpg_trl.cores", _cores),
+                         ("ddpg_trl.cores_per_job", _cores_per_job)):
     if not OmegaConf.has_resolver(_name):
         OmegaConf.register_new_resolver(_name, _resolver)
 

@@ -131,7 +131,7 @@ class CheetahRunCost:
 
 
 class WalkerCost:
-    """Minus dm_control's walker reward (stand, walk and run share it; smooth, exact, no surrogate): standing
+    """Minus dm_control's walker reward (walk and run share it; smooth, exact, no surrogate): standing
     (the torso above 1.2 m, a tolerance with a 0.6 m margin) and upright, times moving at the task's speed (the
     centre of mass's horizontal velocity, a sensor). The torso's height and tilt come from the root joints:
     height ``z0 + rootz``, and ``cos(rooty)`` for the projection of its z axis on the world's."""
@@ -151,8 +151,6 @@ class WalkerCost:
         standing = rewards.tolerance(self.base_height + X[..., self.rootz], bounds=(self.stand_height, np.inf),
                                      margin=self.stand_height / 2)
         stand = (3 * standing + (1 + np.cos(X[..., self.rooty])) / 2) / 4
-        if self.move_speed == 0:
-            return -stand
         move = rewards.tolerance(S[..., self.speed], bounds=(self.move_speed, np.inf), margin=self.move_speed / 2,
                                  value_at_margin=0.5, sigmoid="linear")
         return -stand * (5 * move + 1) / 6
