@@ -186,6 +186,68 @@ def test_the_finger_spin_cost_is_lowest_exactly_where_the_reward_is_paid():
     assert values == sorted(values, reverse=True) and values[-1] == values[-2] == -1.0
 
 
+def test_the_pendulum_cost_reads_mujocos_energy_and_makes_ilqg_swing_up_from_hanging():
+    """The cost's energy term is MuJoCo's own energy relative to resting upright; with it, iLQG pumps a pole
+    hanging just off the bottom up within 400 steps and holds it, where without it the pole never rises."""
+    from ddpg_trl.baselines.costs import make_cost
+    from ddpg_trl.baselines.planner import ILQGPlanner
+
+    env = suite.load("pendulum", "swingup", task_kwargs={"random": 0})
+    env.reset()
+    model = copy.copy(env.physics.model.ptr)
+    model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    data = mujoco.MjData(model)
+
+    def energy(angle, speed):
+        data.qpos[0], data.qvel[0] = angle, speed
+        mujoco.mj_forward(model, data)
+        return data.energy.sum()
+
+    cost = make_cost("pendulum_swingup", env.physics)
+    lift = energy(0.0, 0.0) - energy(np.pi, 0.0)
+    for angle, speed in [(0.0, 0.0), (np.pi, 0.0), (0.5, 1.0), (-2.0, 6.0), (3.0, -4.0)]:
+        gap = (energy(angle, speed) - energy(0.0, 0.0)) / lift
+        rest = (1 - np.cos(angle)) * (1 + cost.velocity_weight * speed ** 2)
+        assert cost.running(np.array([angle, speed]), None) == pytest.approx(rest + cost.energy_weight * gap ** 2)
+
+    def rewards(energy_weight):
+        env.reset()
+        with env.physics.reset_context():
+            env.physics.data.qpos[0], env.physics.data.qvel[0] = np.pi - 0.1, 0.0
+        episode_cost = make_cost("pendulum_swingup", env.physics)
+        episode_cost.energy_weight = energy_weight
+        planner = ILQGPlanner(horizon=50)
+        planner.reset(env.physics, episode_cost, n_substeps=1)
+        return [env.step(planner.act(env.physics)).reward for _ in range(400)]
+
+    assert sum(rewards(0.0)) == 0.0
+    assert all(r == 1.0 for r in rewards(cost.energy_weight)[-50:])
+
+
+def test_the_ball_in_cup_cost_is_the_distance_its_reward_is_judged_by():
+    """Along a random episode the cost, from the joints alone, is the squared distance the task measures from
+    the ball to the cup's target (its own ``ball_to_target``), and it is small wherever the reward is paid."""
+    from ddpg_trl.baselines.costs import make_cost
+
+    env = suite.load("ball_in_cup", "catch", task_kwargs={"random": 0})
+    env.reset()
+    cost = make_cost("ball_in_cup_catch", env.physics)
+    rng = np.random.default_rng(0)
+    spec = env.action_spec()
+    target_half = env.physics.named.model.site_size["target", [0, 2]]
+    values = []
+    for _ in range(300):
+        reward = env.step(rng.uniform(spec.minimum, spec.maximum)).reward
+        physics = env.physics
+        x = np.concatenate([physics.data.qpos, physics.data.qvel])
+        value = float(cost.running(x, np.zeros(spec.shape)))
+        assert value == pytest.approx(float((physics.ball_to_target() ** 2).sum()), abs=1e-12)
+        if reward == 1.0:
+            assert value < (target_half ** 2).sum()
+        values.append(value)
+    assert max(values) > 10 * min(values)  # the ball swung about: near and far were both compared
+
+
 @pytest.mark.parametrize("name", ["ilqg", "mppi"])
 def test_planning_leaves_the_evaluated_environment_untouched(name):
     """Only the executed action moves the simulator: planning reads its state and changes nothing."""

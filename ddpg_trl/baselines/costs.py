@@ -53,19 +53,37 @@ class CartpoleCost:
 
 class PendulumCost:
     """Surrogate of pendulum swingup's reward (1 within 30 degrees of upright, else 0): ``1 - cos(angle)``,
-    smallest upright, plus a small angular-velocity term so the pendulum is caught rather than swung through."""
+    smallest upright, a small angular-velocity term so the pendulum is caught rather than swung through, and
+    the squared gap between the pendulum's energy and its energy at rest upright, as a fraction of the energy
+    a swing-up needs. The motor's torque is too weak to lift the pole directly, so it must pump energy over
+    several swings; without the energy term a horizon of one second sees no reason to, and the pole arrives at
+    the top too fast or too slow. Every term is smallest upright at rest, the reward's optimum."""
 
     uses_sensors = False
 
-    velocity_weight = 0.01
+    velocity_weight, energy_weight = 0.01, 10.0
 
     def __init__(self, physics) -> None:
-        del physics
+        # E(angle, speed) = potential * cos(angle) + const + kinetic * speed^2, read from MuJoCo's own energy.
+        model = copy.copy(physics.model.ptr)
+        model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+        data = mujoco.MjData(model)
+
+        def energy(angle: float, speed: float) -> float:
+            data.qpos[0], data.qvel[0] = angle, speed
+            mujoco.mj_forward(model, data)
+            return float(data.energy.sum())
+
+        self.potential = (energy(0.0, 0.0) - energy(np.pi, 0.0)) / 2  # m g l, upright 0 (dm_control's angle)
+        self.kinetic = energy(0.0, 1.0) - energy(0.0, 0.0)            # I / 2
 
     def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         del U  # the task does not penalise torque
         upright_distance = 1 - np.cos(X[..., 0])
-        return upright_distance + self.velocity_weight * upright_distance * X[..., 1] ** 2
+        # Energy relative to resting upright, over what lifting the pole from the bottom takes (2 m g l).
+        energy_gap = (self.potential * (np.cos(X[..., 0]) - 1) + self.kinetic * X[..., 1] ** 2) / (2 * self.potential)
+        return (upright_distance + self.velocity_weight * upright_distance * X[..., 1] ** 2
+                + self.energy_weight * energy_gap ** 2)
 
     def final(self, X: np.ndarray) -> np.ndarray:
         return self.running(X, None)
@@ -178,6 +196,30 @@ class FingerSpinCost:
         return self.running(X, None)
 
 
+class BallInCupCost:
+    """Surrogate of ball-in-cup catch's reward (1 while the ball lies inside the cup's target box, else 0): the
+    squared distance from the ball to the box's centre, 0 only there. Both come from the slide joints: the cup
+    and the ball each move in the x-z plane from the positions the model gives their bodies."""
+
+    uses_sensors = False
+
+    def __init__(self, physics) -> None:
+        model = physics.model.ptr
+        self.cup = [_address(model, "qpos", name) for name in ("cup_x", "cup_z")]
+        self.ball = [_address(model, "qpos", name) for name in ("ball_x", "ball_z")]
+        named = physics.named.model
+        # target - ball when every joint is at 0; the joints' displacements add to it
+        self.offset = (named.body_pos["cup"] + named.site_pos["target"] - named.body_pos["ball"])[[0, 2]]
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        del U
+        to_target = X[..., self.cup] - X[..., self.ball] + self.offset
+        return (to_target ** 2).sum(-1)
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return self.running(X, None)
+
+
 # task_name -> cost class; a task not listed has no planner yet.
 COSTS = {
     "cartpole_swingup": CartpoleCost,
@@ -189,6 +231,7 @@ COSTS = {
     "walker_walk": partial(WalkerCost, move_speed=1.0),
     "walker_run": partial(WalkerCost, move_speed=8.0),
     "finger_spin": FingerSpinCost,
+    "ball_in_cup_catch": BallInCupCost,
 }
 
 
