@@ -81,7 +81,7 @@ class PendulumCost:
         del U  # the task does not penalise torque
         upright_distance = 1 - np.cos(X[..., 0])
         # Energy relative to resting upright, over what lifting the pole from the bottom takes (2 m g l).
-        energy_gap = (self.potential * (np.cos(X[..., 0]) - 1) + self.kinetic * X[..., 1] ** 2) / (2 * self.potential)
+        energy_gap = (self.kinetic * X[..., 1] ** 2 - self.potential * upright_distance) / (2 * self.potential)
         return (upright_distance + self.velocity_weight * upright_distance * X[..., 1] ** 2
                 + self.energy_weight * energy_gap ** 2)
 
