@@ -165,9 +165,44 @@ def test_the_walker_cost_is_minus_its_reward_from_state_and_sensors(task, domain
     assert max(rewards) > 3 * min(rewards)  # the walker fell: standing and lying were both compared
 
 
-def test_the_finger_spin_cost_is_lowest_exactly_where_the_reward_is_paid():
-    """Spun by hand at a range of hinge speeds, the cost reaches its floor of -1 exactly where the task pays
-    its reward (15 rad/s or faster, negative direction), and falls as the spin gets faster before that."""
+@pytest.mark.parametrize("name", ["stand", "hop"])
+def test_the_hopper_cost_is_minus_its_reward_wherever_the_reward_pays(name):
+    """Along a random episode (the hopper falls from its random start), the cost's height is dm_control's
+    own, the cost is exactly minus the task's reward wherever the hopper stands high enough to be paid, and
+    below that its surrogate still tells a crouching hopper from one lying flat."""
+    from ddpg_trl.baselines.costs import make_cost
+
+    env = suite.load("hopper", name, task_kwargs={"random": 0})
+    env.reset()
+    cost = make_cost(f"hopper_{name}", env.physics)
+    rng = np.random.default_rng(0)
+    spec = env.action_spec()
+    paid = unpaid = crouching = 0
+    for _ in range(300):
+        u = rng.uniform(spec.minimum, spec.maximum)
+        reward = env.step(u).reward
+        data = env.physics.data
+        x = np.concatenate([data.qpos, data.qvel, data.act])
+        height = cost.height(data.qpos.copy())
+        assert height == pytest.approx(env.physics.height(), abs=1e-12)
+        value = cost.running(x, u, data.sensordata.copy())
+        if height >= cost.stand_height:
+            assert -value == pytest.approx(reward, abs=1e-9)
+            paid += 1
+        else:
+            assert reward == 0 and value <= 0
+            if height <= cost.stand_height - cost.stand_margin:
+                assert value == 0  # lying flat
+            unpaid += 1
+            crouching += value < 0
+    assert paid > 0 and unpaid > 0  # standing and fallen were both compared
+    if name == "stand":  # (hop pays nothing while the hopper moves backwards, in the reward too)
+        assert crouching > 0
+
+
+def test_the_finger_spin_cost_pays_exactly_where_the_reward_does_and_keeps_a_margin():
+    """Spun by hand at a range of hinge speeds, the cost is -1 or lower exactly where the task pays its reward
+    (15 rad/s or faster, negative direction), falls as the spin gets faster up to 25 rad/s, and is flat beyond."""
     from ddpg_trl.baselines.costs import make_cost
 
     env = suite.load("finger", "spin", task_kwargs={"random": 0})
@@ -176,14 +211,15 @@ def test_the_finger_spin_cost_is_lowest_exactly_where_the_reward_is_paid():
     physics = env.physics
     hinge = physics.model.name2id("hinge", "joint")
     values = []
-    for speed in (0.0, -5.0, -10.0, -14.9, -15.1, -30.0):
+    for speed in (0.0, -5.0, -10.0, -14.9, -15.1, -20.0, -25.0, -30.0):
         with physics.reset_context():
             physics.data.qvel[physics.model.jnt_dofadr[hinge]] = speed
         x = np.concatenate([physics.data.qpos, physics.data.qvel, physics.data.act])
         value = float(cost.running(x, np.zeros(env.action_spec().shape)))
-        assert (value == -1.0) == (env.task.get_reward(physics) == 1.0)
+        assert (value <= -1.0) == (env.task.get_reward(physics) == 1.0)
         values.append(value)
-    assert values == sorted(values, reverse=True) and values[-1] == values[-2] == -1.0
+    assert values == sorted(values, reverse=True)
+    assert values[-3] > values[-2] == values[-1]  # still falling at 20 rad/s, flat from 25
 
 
 def test_the_pendulum_cost_reads_mujocos_energy_and_makes_ilqg_swing_up_from_hanging():
@@ -291,8 +327,9 @@ def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_pa
 
 
 @pytest.mark.parametrize("args, message", [
-    (["+task=hopper_hop"], "no planner cost for task 'hopper_hop' yet"),
+    (["+task=halfcheetah"], "no planner cost for task 'halfcheetah'"),
     (["+task=cheetah_run", "planner=ilqg"], "CheetahRunCost reads MuJoCo sensors, which ilqg cannot differentiate"),
+    (["+task=hopper_hop", "planner=ilqg"], "HopperCost reads MuJoCo sensors, which ilqg cannot differentiate"),
     (["+task=cartpole_swingup", "episodes=0"], "episodes must be a positive integer, got '0'"),
     (["+task=cartpole_swingup", "planner=lqr"], "planner"),
     (["+task=no_such_task"], "no_such_task"),

@@ -179,18 +179,19 @@ class WalkerCost:
 
 class FingerSpinCost:
     """Surrogate of finger spin's reward (1 while the spinner's hinge turns at 15 rad/s or faster, negative
-    direction, else 0): the hinge's velocity over 15, floored at -1, so a plan that spins it faster but not
-    yet fast enough still scores better."""
+    direction, else 0): the hinge's velocity over 15, floored at ``floor_velocity`` (25 rad/s), so a plan that
+    spins it faster but not yet fast enough still scores better, and one that spins it past 15 keeps a margin
+    for the friction to eat before the finger's next flick. Every paid state costs -1 or less."""
 
     uses_sensors = False
-    spin_velocity = 15.0
+    spin_velocity, floor_velocity = 15.0, 25.0
 
     def __init__(self, physics) -> None:
         self.hinge = physics.model.ptr.nq + _address(physics.model.ptr, "qvel", "hinge")  # x = [qpos, qvel, act]
 
     def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         del U
-        return np.maximum(X[..., self.hinge], -self.spin_velocity) / self.spin_velocity
+        return np.maximum(X[..., self.hinge], -self.floor_velocity) / self.spin_velocity
 
     def final(self, X: np.ndarray) -> np.ndarray:
         return self.running(X, None)
@@ -220,6 +221,50 @@ class BallInCupCost:
         return self.running(X, None)
 
 
+class HopperCost:
+    """dm_control's hopper reward, stand and hop: standing (the torso's centre of mass 0.6-2 m above the foot's),
+    times small control (stand) or times hopping forwards at 2 m/s or faster (hop; the torso subtree's speed,
+    a sensor). The two heights come from forward kinematics on the cost's own copy of the model. Standing is a
+    flat tolerance in the reward; here it falls off linearly over ``stand_margin`` below 0.6 m, so that the
+    plans of a fallen hopper differ, and is the reward's own everywhere it pays. Hopping and small control are
+    the reward's, exactly."""
+
+    uses_sensors = True
+    stand_height, stand_margin, hop_speed = 0.6, 0.3, 2.0
+
+    def __init__(self, physics, hopping: bool) -> None:
+        self.hopping = hopping
+        self.model = copy.copy(physics.model.ptr)
+        self.data = mujoco.MjData(self.model)
+        self.torso, self.foot = (mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+                                 for name in ("torso", "foot"))
+        self.speed = _address(self.model, "sensor", "torso_subtreelinvel")  # its x component first
+
+    def height(self, qpos: np.ndarray) -> np.ndarray:
+        """The torso's centre of mass above the foot's (dm_control's ``Physics.height``), per state."""
+        flat = qpos.reshape(-1, qpos.shape[-1])
+        out = np.empty(len(flat))
+        for i, q in enumerate(flat):  # positions only: a few microseconds a state
+            self.data.qpos[:] = q
+            mujoco.mj_kinematics(self.model, self.data)
+            out[i] = self.data.xipos[self.torso, 2] - self.data.xipos[self.foot, 2]
+        return out.reshape(qpos.shape[:-1])
+
+    def running(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
+        standing = rewards.tolerance(self.height(X[..., :self.model.nq]), bounds=(self.stand_height, 2.0),
+                                     margin=self.stand_margin, sigmoid="linear", value_at_margin=0.0)
+        if self.hopping:
+            task = rewards.tolerance(S[..., self.speed], bounds=(self.hop_speed, np.inf), margin=self.hop_speed / 2,
+                                     value_at_margin=0.5, sigmoid="linear")
+        else:
+            small = rewards.tolerance(U, margin=1, value_at_margin=0, sigmoid="quadratic").mean(-1)
+            task = (small + 4) / 5
+        return -standing * task
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
+
+
 # task_name -> cost class; a task not listed has no planner yet.
 COSTS = {
     "cartpole_swingup": CartpoleCost,
@@ -232,6 +277,8 @@ COSTS = {
     "walker_run": partial(WalkerCost, move_speed=8.0),
     "finger_spin": FingerSpinCost,
     "ball_in_cup_catch": BallInCupCost,
+    "hopper_stand": partial(HopperCost, hopping=False),
+    "hopper_hop": partial(HopperCost, hopping=True),
 }
 
 

@@ -181,6 +181,7 @@ def check_cost(planner, cost_type: type) -> None:
     Raises:
         ValueError: naming the cost and the planner that can use it.
     """
+    cost_type = getattr(cost_type, "func", cost_type)  # a cost with task settings is a functools.partial
     if getattr(cost_type, "uses_sensors", False) and not planner.reads_sensors:
         raise ValueError(f"{cost_type.__name__} reads MuJoCo sensors, which {planner.name} cannot "
                          "differentiate: use planner=mppi for this task")
