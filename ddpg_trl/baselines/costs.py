@@ -102,13 +102,7 @@ class ReacherCost:
         self.finger = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "finger")
 
     def _fingertip(self, qpos: np.ndarray) -> np.ndarray:
-        flat = qpos.reshape(-1, qpos.shape[-1])
-        out = np.empty((len(flat), 2))
-        for i, q in enumerate(flat):  # forward kinematics only: cheap for a two-link arm
-            self.data.qpos[:] = q
-            mujoco.mj_kinematics(self.model, self.data)
-            out[i] = self.data.geom_xpos[self.finger, :2]
-        return out.reshape(qpos.shape[:-1] + (2,))
+        return _per_state(self.model, self.data, qpos, lambda data: data.geom_xpos[self.finger, :2])
 
     def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         del U
@@ -117,6 +111,18 @@ class ReacherCost:
 
     def final(self, X: np.ndarray) -> np.ndarray:
         return self.running(X, None)
+
+
+def _per_state(model, data, qpos: np.ndarray, read) -> np.ndarray:
+    """``read(data)`` after forward kinematics (positions only, a few microseconds a state) at each state of
+    ``qpos [..., nq]``, on a cost's own ``model`` and ``data``; shaped ``[...]`` plus what ``read`` returns."""
+    flat = qpos.reshape(-1, qpos.shape[-1])
+    out = []
+    for q in flat:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out.append(np.array(read(data), dtype=float))  # a copy: data's arrays change with the next state
+    return np.stack(out).reshape(qpos.shape[:-1] + out[0].shape)
 
 
 def _address(model, kind, name: str) -> int:
@@ -242,13 +248,8 @@ class HopperCost:
 
     def height(self, qpos: np.ndarray) -> np.ndarray:
         """The torso's centre of mass above the foot's (dm_control's ``Physics.height``), per state."""
-        flat = qpos.reshape(-1, qpos.shape[-1])
-        out = np.empty(len(flat))
-        for i, q in enumerate(flat):  # positions only: a few microseconds a state
-            self.data.qpos[:] = q
-            mujoco.mj_kinematics(self.model, self.data)
-            out[i] = self.data.xipos[self.torso, 2] - self.data.xipos[self.foot, 2]
-        return out.reshape(qpos.shape[:-1])
+        return _per_state(self.model, self.data, qpos,
+                          lambda data: data.xipos[self.torso, 2] - data.xipos[self.foot, 2])
 
     def running(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
         standing = rewards.tolerance(self.height(X[..., :self.model.nq]), bounds=(self.stand_height, 2.0),
