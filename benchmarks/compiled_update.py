@@ -73,6 +73,7 @@ def main() -> None:
             first = compiled.learner.update(batches[0].clone())
             compile_s = time.perf_counter() - start
             reference = eager.learner.update(batches[0].clone())
+            first, reference = ({k: v.item() for k, v in stats.items()} for stats in (first, reference))
             agree = all(abs(first[k] - reference[k]) <= 1e-4 * max(1.0, abs(reference[k])) for k in reference)
             if not agree:
                 raise SystemExit(f"{preset}: compiled losses {first} differ from eager {reference}")

@@ -40,6 +40,7 @@ learner:
   total_frames: ${total_frames}
   init_random_frames: ${init_random_frames}
   compile: false           # torch.compile the loss's forward and backward passes
+  cudagraphs: false        # record the whole update as one CUDA graph and replay it (device=cuda only)
 
 # The test episodes (ddpg_trl/evaluation.py).
 evaluator:

@@ -210,6 +210,10 @@ def validate(cfg) -> None:
 
         checks.append((order in UPDATE_ORDERS,
                        f"learner.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {order!r}"))
+    if OmegaConf.select(cfg, "learner.cudagraphs"):
+        device = str(OmegaConf.select(cfg, "device"))
+        checks.append((device.startswith("cuda"), f"learner.cudagraphs=true records CUDA graphs: it needs "
+                                                  f"device=cuda, got device={device}"))
     bounds = OmegaConf.select(cfg, "loss.reward_bounds")
     if bounds is not None:
         from ddpg_trl.loss import discounted_bounds  # imports torchrl: only where the bounds are set

@@ -4,15 +4,20 @@ update, and nothing of the loop around it (collection, evaluation, logging, chec
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import CudaGraphModule
 from torch import nn
 
 from ddpg_trl.loss import ModeSwitch
 
 UPDATE_ORDERS = ("sequential", "joint")
+# Eager calls before a CUDA graph is recorded (TorchRL's own examples use 5): the optimisers' state and
+# torch.compile's graphs must exist before the capture.
+CUDAGRAPH_WARMUP = 5
 
 
 class NonFiniteError(RuntimeError):
@@ -42,23 +47,29 @@ class DDPGLearner:
         init_random_frames: the frame count at which it starts.
         compile: compile the loss's forward and backward passes with ``torch.compile`` (the first updates
             then take the compilation's time; the results are those of the eager update up to float rounding).
+        cudagraphs: record the whole update (losses, both optimiser steps, target update) as one CUDA graph
+            after ``CUDAGRAPH_WARMUP`` eager updates and replay it (``tensordict.nn.CudaGraphModule``); the
+            learning rates become device tensors, so the schedule still reaches the replayed steps. Needs the
+            networks on a CUDA device; without one the update runs eagerly (with TorchRL's warning).
 
     Example:
         >>> learner = build_trainer(cfg).learner                  # doctest: +SKIP
-        >>> learner.update(buffer.sample())                        # doctest: +SKIP
-        {'loss/critic': 0.012, 'loss/actor': -1.3, 'train/q_mean': 1.4}
+        >>> stats = [learner.update(buffer.sample()) for _ in range(10)]   # doctest: +SKIP
+        >>> learner.read(stats)["loss/critic"][:2]               # doctest: +SKIP
+        [0.012, 0.011]
     """
 
     def __init__(self, *, actor: nn.Module, critic: nn.Module, loss, target_update, actor_optimizer,
                  critic_optimizer, update_order: str = "sequential", final_lr_scale: float = 1.0,
-                 total_frames: int = 1, init_random_frames: int = 0, compile: bool = False) -> None:
+                 total_frames: int = 1, init_random_frames: int = 0, compile: bool = False,
+                 cudagraphs: bool = False) -> None:
         if update_order not in UPDATE_ORDERS:
             raise ValueError(f"learner.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {update_order!r}")
         self.actor, self.critic, self.loss, self.target_update = actor, critic, loss, target_update
         self.actor_optimizer, self.critic_optimizer = actor_optimizer, critic_optimizer
         self.update_order, self.final_lr_scale = update_order, final_lr_scale
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
-        self.updates = 0
+        self.updates, self.cudagraphs = 0, cudagraphs
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         self._modes = ModeSwitch(actor, critic)
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
@@ -67,43 +78,69 @@ class DDPGLearner:
             self._joint = wrap(loss)
         else:
             self._critic_loss, self._actor_loss = wrap(loss.loss_value), wrap(loss.loss_actor)
+        self._update = self._update_step
+        if cudagraphs:
+            self._make_capturable()
+            self._update = CudaGraphModule(self._update_step, in_keys=[], out_keys=[], warmup=CUDAGRAPH_WARMUP)
 
     def set_frames(self, frames: int) -> None:
-        """Tell the learning-rate schedule how many frames the run has collected (a function of the frame count
-        alone, so a resumed run continues the same schedule)."""
+        """Tell the learning-rate schedule how many frames the run has collected and set the rates it gives
+        (a function of the frame count alone, so a resumed run continues the same schedule)."""
         self._frames = frames
+        if self.final_lr_scale != 1.0:
+            self._anneal_learning_rates()
 
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
+    def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """One gradient step of critic and actor on ``batch``, then a soft target update.
 
+        Nothing waits for the device: the figures come back as tensors, and :meth:`read` brings a run of them
+        to the host at once (checking that the losses stayed finite).
+
         Returns:
-            ``loss/critic``, ``loss/actor`` and ``train/q_mean`` (the critic's mean estimate on the batch).
+            0-dim tensors ``loss/critic``, ``loss/actor`` and ``train/q_mean`` (the critic's mean estimate on
+            the batch).
+        """
+        stats = self._update(batch)
+        self.updates += 1
+        return stats
+
+    def read(self, stats: Sequence[dict[str, torch.Tensor]]) -> dict[str, list[float]]:
+        """The values of the last ``len(stats)`` updates' outputs, in one transfer from the device.
 
         Raises:
-            NonFiniteError: if a loss is NaN or infinite (the network it belongs to is not updated).
+            NonFiniteError: naming the first update whose loss or Q estimate is NaN or infinite.
         """
+        if not stats:
+            return {}
+        names = list(stats[0])
+        rows = torch.stack([torch.stack([s[name] for name in names]) for s in stats]).tolist()
+        first = self.updates - len(stats) + 1
+        for i, row in enumerate(rows):
+            for name, value in zip(names, row):
+                if not math.isfinite(value):
+                    raise NonFiniteError(f"{name} is {value} at update {first + i} (frame {self._frames})")
+        return {name: [row[j] for row in rows] for j, name in enumerate(names)}
+
+    def _update_step(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The update proper: tensors in, tensors out, no host synchronisation (what a CUDA graph records)."""
         with self._modes.mode(True):
             if self.update_order == "joint":
                 out = self._joint(batch)
-                values = {"loss/critic": self._finite("loss/critic", out["loss_value"]),
-                          "loss/actor": self._finite("loss/actor", out["loss_actor"])}
+                loss_value, loss_actor, pred_value = out["loss_value"], out["loss_actor"], out["pred_value"]
                 # The actor loss sees the critic through detached parameters, so one backward pass gives
                 # each network only its own loss's gradient.
-                self._step(out["loss_value"] + out["loss_actor"], self.critic_optimizer, self.actor_optimizer)
-                pred_value = out["pred_value"]
+                self._step(loss_value + loss_actor, self.critic_optimizer, self.actor_optimizer)
             else:
                 loss_value, metadata = self._critic_loss(batch)
-                values = {"loss/critic": self._finite("loss/critic", loss_value)}
                 self._step(loss_value, self.critic_optimizer)
                 # The loss reads the critic through a detached view of its parameters: it sees the new ones.
                 loss_actor, _ = self._actor_loss(batch)
-                values["loss/actor"] = self._finite("loss/actor", loss_actor)
                 self._step(loss_actor, self.actor_optimizer)
                 pred_value = metadata["pred_value"]
         if self.target_update is not None:  # None: no target networks (an ablation)
             self.target_update.step()
-        self.updates += 1
-        return {**values, "train/q_mean": pred_value.mean().item()}
+        return {"loss/critic": loss_value.detach(), "loss/actor": loss_actor.detach(),
+                "train/q_mean": pred_value.detach().mean()}
 
     def check_parameters(self, frames: int) -> None:
         """Raise :class:`NonFiniteError` (naming ``frames``) if a parameter of the actor or the critic is NaN
@@ -123,27 +160,35 @@ class DDPGLearner:
         for name in ("actor", "critic", "loss", "actor_optimizer", "critic_optimizer"):
             getattr(self, name).load_state_dict(state[name])
         self.updates = state["updates"]
-
-    def _finite(self, name: str, loss: torch.Tensor) -> float:
-        value = loss.item()
-        if not math.isfinite(value):
-            raise NonFiniteError(f"{name} is {value} at update {self.updates + 1} (frame {self._frames})")
-        return value
+        if self.cudagraphs:  # the checkpoint's rates replaced the tensors the graph is to read
+            self._make_capturable()
 
     def _step(self, loss: torch.Tensor, *optimizers) -> None:
         for optimizer in optimizers:
             optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        if self.final_lr_scale != 1.0:
-            self._anneal_learning_rates(optimizers)
         for optimizer in optimizers:
             optimizer.step()
 
-    def _anneal_learning_rates(self, optimizers) -> None:
+    def _groups(self):
+        return [group for opt in (self.actor_optimizer, self.critic_optimizer) for group in opt.param_groups]
+
+    def _anneal_learning_rates(self) -> None:
         # The configured rate is kept in each group's "initial_lr" (torch's own schedulers use that key too).
         span = max(self.total_frames - self.init_random_frames, 1)
         progress = min(max(self._frames - self.init_random_frames, 0) / span, 1.0)
         scale = 1.0 - (1.0 - self.final_lr_scale) * progress
-        for optimizer in optimizers:
-            for group in optimizer.param_groups:
-                group["lr"] = group.setdefault("initial_lr", group["lr"]) * scale
+        for group in self._groups():
+            initial = float(group.setdefault("initial_lr", float(group["lr"])))
+            if isinstance(group["lr"], torch.Tensor):  # a recorded graph reads this memory: write into it
+                group["lr"].fill_(initial * scale)
+            else:
+                group["lr"] = initial * scale
+
+    def _make_capturable(self) -> None:
+        """Optimiser steps a CUDA graph can record: step counts on the device (``capturable``) and learning
+        rates as device tensors (a float would be frozen into the graph)."""
+        for group in self._groups():
+            device = group["params"][0].device
+            group["capturable"] = device.type == "cuda"
+            group["lr"] = torch.tensor(float(group["lr"]), device=device)

@@ -171,12 +171,14 @@ class DDPGTrainer:
             return
         self._owed_updates += frames * self.utd_ratio
         self.learner.set_frames(self.frames)
+        stats = []
         while self._owed_updates >= 1:
             n = min(int(self._owed_updates), self.sample_ahead)
-            for batch in self.sample_minibatches(n):
-                for name, value in self.learner.update(batch).items():
-                    self._losses[name].append(value)
+            stats += [self.learner.update(batch) for batch in self.sample_minibatches(n)]
             self._owed_updates -= n
+        # One transfer from the device for the batch's updates, not three per update.
+        for name, values in self.learner.read(stats).items():
+            self._losses[name] += values
         if self.policy_sync_every and self.learner.updates - self._synced_at >= self.policy_sync_every:
             self.collector.update_policy_weights_()
             self._synced_at = self.learner.updates

@@ -70,3 +70,8 @@ def fill(trainer, frames: int = 500):
     env = trainer.evaluator.env
     trainer.buffer.extend(env.rollout(frames, break_when_any_done=False))
     return trainer.buffer.sample()
+
+
+def update(learner, batch) -> dict[str, float]:
+    """One ``learner.update(batch)``, its figures read back as floats (as the loop reads them)."""
+    return {name: values[0] for name, values in learner.read([learner.update(batch)]).items()}

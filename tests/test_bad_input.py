@@ -78,6 +78,8 @@ CASES = [
      ["loss.target_statistics must be one of batch, running, got 'train'"]),
     ("unknown update order", "train", ["+task=pendulum", "learner.update_order=actor_first"], None,
      ["learner.update_order must be one of sequential, joint, got 'actor_first'"]),
+    ("CUDA graphs on the CPU", "train", ["+task=pendulum", "learner.cudagraphs=true"], None,
+     ["learner.cudagraphs=true records CUDA graphs: it needs device=cuda, got device=cpu"]),
     ("negative checkpoint_keep", "train", ["+task=pendulum", "checkpoint_keep=-1"], None,
      ["checkpoint_keep must be >= 0"]),
     ("key that moved", "train", ["+task=pendulum", "trainer.update_order=joint"], None,

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from ddpg_trl.checkpoint import load_checkpoint
+from ddpg_trl.learner import NonFiniteError
 from ddpg_trl.metrics import read_metrics
-from tests.conftest import build, run_module
+from tests.conftest import build, fill, run_module
 
 
 # A learning rate of 1e30 blows the critic up at its first step. The sequential update then takes the actor's
@@ -33,3 +34,16 @@ def test_physics_error_ends_the_episode_and_is_counted(tmp_path):
     assert [r["train/physics_errors"] for r in rows if "train/physics_errors" in r] == [1, 1]
     assert any("train/episode_return" in r for r in rows)  # the broken episode ended; training went on
     assert trainer.frames == 40
+
+
+def test_the_learner_reads_a_run_of_updates_and_names_the_first_that_is_not_finite(tmp_path):
+    trainer = build(tmp_path, "experiment=modern", "network.hidden_sizes=[32,32]", task="pendulum")
+    learner, batch = trainer.learner, fill(trainer)
+    learner.set_frames(700)
+    stats = [learner.update(batch.clone()) for _ in range(3)]
+    values = learner.read(stats)
+    assert all(len(v) == 3 and all(np.isfinite(v)) for v in values.values())
+    stats[1]["loss/actor"] = stats[1]["loss/actor"] * float("inf")
+    stats[2]["loss/critic"] = stats[2]["loss/critic"] * float("nan")
+    with pytest.raises(NonFiniteError, match=r"loss/actor is (inf|-inf) at update 2 \(frame 700\)"):
+        learner.read(stats)

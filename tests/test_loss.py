@@ -1,10 +1,12 @@
 """DDPG's update: TD targets, where gradients flow, batch-norm statistics, and the soft target update."""
 
+import math
+
 import pytest
 import torch
 
 from ddpg_trl.loss import batch_statistics, module_mode
-from tests.conftest import build, compose_config, fill
+from tests.conftest import build, compose_config, fill, update
 
 
 def _buffers(params):
@@ -178,9 +180,9 @@ def test_soft_update_moves_targets_by_tau(tmp_path, experiment, tau, loaded):
 
 def test_update_reports_finite_losses(tmp_path):
     trainer = build(tmp_path)
-    metrics = trainer.learner.update(fill(trainer))
+    metrics = update(trainer.learner, fill(trainer))
     assert set(metrics) == {"loss/critic", "loss/actor", "train/q_mean"}
-    assert all(torch.isfinite(torch.tensor(v)) for v in metrics.values())
+    assert all(math.isfinite(v) for v in metrics.values())
 
 
 def test_learning_rates_fall_linearly_to_final_lr_scale_by_total_frames(tmp_path):

@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from tests.conftest import REPO, build, fill
+from tests.conftest import REPO, build, fill, update
 
 
 def _load(name: str):
@@ -65,7 +65,7 @@ def test_preset_update_equals_the_reference_update(agents):
     fill(trainer, 500)  # 500 steps of one episode: nothing terminates, both bootstrap every target
     for _ in range(3):
         batch = trainer.buffer.sample()
-        ours = trainer.learner.update(batch)
+        ours = update(trainer.learner, batch)
         theirs = agent.update((batch["observation"], batch["action"], batch["next", "reward"].squeeze(-1),
                                batch["next", "observation"]))
         assert ours["loss/critic"] == pytest.approx(theirs["loss/critic"], rel=1e-4)

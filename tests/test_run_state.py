@@ -11,7 +11,7 @@ import torch
 
 from ddpg_trl.checkpoint import load_checkpoint
 from ddpg_trl.metrics import read_metrics
-from tests.conftest import TINY, build, fill, run_module
+from tests.conftest import TINY, build, fill, run_module, update
 
 HERE = Path(__file__).resolve().parent
 
@@ -108,7 +108,7 @@ def test_the_learner_updates_alone_and_its_state_round_trips(tmp_path):
     saved.seek(0)
     second.learner.load_state_dict(torch.load(saved, weights_only=True))
     assert second.learner.updates == 1
-    a, b = first.learner.update(batch.clone()), second.learner.update(batch.clone())
+    a, b = update(first.learner, batch.clone()), update(second.learner, batch.clone())
     assert a == b
     for p, q in zip(first.learner.loss.parameters(), second.learner.loss.parameters()):
         assert torch.equal(p, q)
@@ -143,7 +143,7 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
     compiled.learner.load_state_dict(torch.load(saved, weights_only=True))
     batch = fill(eager)
     for _ in range(3):
-        a, b = eager.learner.update(batch.clone()), compiled.learner.update(batch.clone())
+        a, b = update(eager.learner, batch.clone()), update(compiled.learner, batch.clone())
         assert a == pytest.approx(b, rel=1e-4, abs=1e-6)
     for p, q in zip(eager.learner.actor.parameters(), compiled.learner.actor.parameters()):
         assert torch.allclose(p, q, atol=1e-5)
@@ -210,3 +210,35 @@ def test_an_async_collector_acts_with_the_weights_the_trainer_sends(tmp_path):
     target = torch.tanh(torch.tensor(2.0))
     assert not torch.allclose(before, target.expand_as(before))
     assert torch.allclose(after, target.expand_as(after), atol=1e-6)
+
+
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
+    not torch.cuda.is_available(), reason="recording a CUDA graph needs a CUDA device"))])
+def test_a_cuda_graph_learner_makes_the_eager_learners_updates_and_follows_the_schedule(tmp_path, device):
+    """``learner.cudagraphs``: past the warm-up the update is a replayed graph (on a GPU; on the CPU the
+    wrapper passes through), and its learning rates, now tensors it reads, still fall with the schedule."""
+    from ddpg_trl.learner import CUDAGRAPH_WARMUP, DDPGLearner
+
+    settings = ("experiment=modern", "network.hidden_sizes=[32,32]", "optim.final_lr_scale=0.1",
+                "total_frames=1000", "init_random_frames=200", f"device={device}")
+    eager, other = (build(tmp_path / name, *settings, task="pendulum") for name in ("eager", "graph"))
+    parts = other.learner
+    graph = DDPGLearner(actor=parts.actor, critic=parts.critic, loss=parts.loss, target_update=parts.target_update,
+                        actor_optimizer=parts.actor_optimizer, critic_optimizer=parts.critic_optimizer,
+                        update_order=parts.update_order, final_lr_scale=0.1, total_frames=1000,
+                        init_random_frames=200, cudagraphs=True)
+    saved = io.BytesIO()
+    torch.save(eager.learner.state_dict(), saved)
+    saved.seek(0)
+    graph.load_state_dict(torch.load(saved, weights_only=True))
+    batch = fill(eager).to(device)
+    for frames in range(200, 200 + 100 * (CUDAGRAPH_WARMUP + 3), 100):  # past the capture
+        eager.learner.set_frames(frames)
+        graph.set_frames(frames)
+        a, b = update(eager.learner, batch.clone()), update(graph, batch.clone())
+        assert a == pytest.approx(b, rel=1e-4, abs=1e-6), frames
+        rates = [float(g["lr"]) for g in graph.critic_optimizer.param_groups]
+        assert rates == pytest.approx([g["lr"] for g in eager.learner.critic_optimizer.param_groups], rel=1e-6)
+    assert rates[0] == pytest.approx(3e-4 * (1 - 0.9 * 700 / 800), rel=1e-6)  # the schedule moved them
+    for p, q in zip(eager.learner.critic.parameters(), graph.critic.parameters()):
+        assert torch.allclose(p, q, atol=1e-5)
