@@ -208,6 +208,18 @@ def test_resume_auto_ignores_keys_training_does_not_read(tmp_path):
     assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
 
 
+def test_resume_auto_continues_a_run_made_before_a_learner_key_existed(tmp_path):
+    """A key added to the learner's node since a run was made takes today's default: the run continues."""
+    run_dir = tmp_path / "run"
+    args = [*ARGS, "resume=auto", f"hydra.run.dir={run_dir}"]
+    first = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    _as_if_older(run_dir, "learner.cudagraphs")
+    longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
+    assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
+    assert load_checkpoint(run_dir)["counters"]["frames"] == 1200
+
+
 def _submitit_task_pid(folder: Path) -> int | None:
     """The process running the submitit job whose files are under ``folder``."""
     for proc in Path("/proc").iterdir():
