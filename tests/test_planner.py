@@ -185,7 +185,7 @@ def test_the_hopper_cost_is_minus_its_reward_wherever_the_reward_pays(name):
         x = np.concatenate([data.qpos, data.qvel, data.act])
         height = cost.height(data.qpos.copy())
         assert height == pytest.approx(env.physics.height(), abs=1e-12)
-        value = cost.running(x, u, data.sensordata.copy())
+        value = cost.running(x, u, data.sensordata.copy()) if cost.uses_sensors else cost.running(x, u)
         if height >= cost.stand_height:
             assert -value == pytest.approx(reward, abs=1e-9)
             paid += 1
@@ -326,10 +326,23 @@ def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_pa
     assert result["return_mean"] > 90 and result["return_mean"] > 2 * 100 * random_per_step
 
 
+def test_hopper_stand_plans_with_ilqg_too(tmp_path):
+    """Standing needs no sensor (hopping does): iLQG takes hopper_stand's cost and plans an episode."""
+    import json
+
+    from tests.conftest import run_module
+
+    proc = run_module("ddpg_trl.baselines.planner", "+task=hopper_stand", "planner=ilqg", "episodes=1",
+                      "env.max_episode_steps=3", "planner.horizon=5", "planner.first_iterations=2", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["planner"] == "ilqg" and result["episodes"] == 1
+
+
 @pytest.mark.parametrize("args, message", [
     (["+task=halfcheetah"], "no planner cost for task 'halfcheetah'"),
     (["+task=cheetah_run", "planner=ilqg"], "CheetahRunCost reads MuJoCo sensors, which ilqg cannot differentiate"),
-    (["+task=hopper_hop", "planner=ilqg"], "HopperCost reads MuJoCo sensors, which ilqg cannot differentiate"),
+    (["+task=hopper_hop", "planner=ilqg"], "HopperHopCost reads MuJoCo sensors, which ilqg cannot differentiate"),
     (["+task=cartpole_swingup", "episodes=0"], "episodes must be a positive integer, got '0'"),
     (["+task=cartpole_swingup", "planner=lqr"], "planner"),
     (["+task=no_such_task"], "no_such_task"),

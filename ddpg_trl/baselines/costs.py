@@ -227,40 +227,54 @@ class BallInCupCost:
         return self.running(X, None)
 
 
-class HopperCost:
-    """dm_control's hopper reward, stand and hop: standing (the torso's centre of mass 0.6-2 m above the foot's),
-    times small control (stand) or times hopping forwards at 2 m/s or faster (hop; the torso subtree's speed,
-    a sensor). The two heights come from forward kinematics on the cost's own copy of the model. Standing is a
-    flat tolerance in the reward; here it falls off linearly over ``stand_margin`` below 0.6 m, so that the
-    plans of a fallen hopper differ, and is the reward's own everywhere it pays. Hopping and small control are
-    the reward's, exactly."""
+class HopperStandCost:
+    """dm_control's hopper_stand reward: standing (the torso's centre of mass 0.6-2 m above the foot's) times
+    small control. The two heights come from forward kinematics on the cost's own copy of the model, so the
+    cost reads no sensor and iLQG can plan with it too. Standing is a flat tolerance in the reward; here it
+    falls off linearly over ``stand_margin`` below 0.6 m, so that the plans of a fallen hopper differ, and is
+    the reward's own everywhere it pays. Small control is the reward's, exactly."""
 
-    uses_sensors = True
-    stand_height, stand_margin, hop_speed = 0.6, 0.3, 2.0
+    uses_sensors = False
+    stand_height, stand_margin = 0.6, 0.3
 
-    def __init__(self, physics, hopping: bool) -> None:
-        self.hopping = hopping
+    def __init__(self, physics) -> None:
         self.model = copy.copy(physics.model.ptr)
         self.data = mujoco.MjData(self.model)
         self.torso, self.foot = (mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
                                  for name in ("torso", "foot"))
-        self.speed = _address(self.model, "sensor", "torso_subtreelinvel")  # its x component first
 
     def height(self, qpos: np.ndarray) -> np.ndarray:
         """The torso's centre of mass above the foot's (dm_control's ``Physics.height``), per state."""
         return _per_state(self.model, self.data, qpos,
                           lambda data: data.xipos[self.torso, 2] - data.xipos[self.foot, 2])
 
+    def standing(self, X: np.ndarray) -> np.ndarray:
+        return rewards.tolerance(self.height(X[..., :self.model.nq]), bounds=(self.stand_height, 2.0),
+                                 margin=self.stand_margin, sigmoid="linear", value_at_margin=0.0)
+
+    def running(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        small = rewards.tolerance(U, margin=1, value_at_margin=0, sigmoid="quadratic").mean(-1)
+        return -self.standing(X) * (small + 4) / 5
+
+    def final(self, X: np.ndarray) -> np.ndarray:
+        return np.zeros(X.shape[:-1])
+
+
+class HopperHopCost(HopperStandCost):
+    """dm_control's hopper_hop reward: standing as in :class:`HopperStandCost`, times hopping forwards at
+    2 m/s or faster (the torso subtree's speed, a sensor: MPPI only), exactly the reward's."""
+
+    uses_sensors = True
+    hop_speed = 2.0
+
+    def __init__(self, physics) -> None:
+        super().__init__(physics)
+        self.speed = _address(self.model, "sensor", "torso_subtreelinvel")  # its x component first
+
     def running(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
-        standing = rewards.tolerance(self.height(X[..., :self.model.nq]), bounds=(self.stand_height, 2.0),
-                                     margin=self.stand_margin, sigmoid="linear", value_at_margin=0.0)
-        if self.hopping:
-            task = rewards.tolerance(S[..., self.speed], bounds=(self.hop_speed, np.inf), margin=self.hop_speed / 2,
-                                     value_at_margin=0.5, sigmoid="linear")
-        else:
-            small = rewards.tolerance(U, margin=1, value_at_margin=0, sigmoid="quadratic").mean(-1)
-            task = (small + 4) / 5
-        return -standing * task
+        hopping = rewards.tolerance(S[..., self.speed], bounds=(self.hop_speed, np.inf), margin=self.hop_speed / 2,
+                                    value_at_margin=0.5, sigmoid="linear")
+        return -self.standing(X) * hopping
 
     def final(self, X: np.ndarray) -> np.ndarray:
         return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
@@ -278,8 +292,8 @@ COSTS = {
     "walker_run": partial(WalkerCost, move_speed=8.0),
     "finger_spin": FingerSpinCost,
     "ball_in_cup_catch": BallInCupCost,
-    "hopper_stand": partial(HopperCost, hopping=False),
-    "hopper_hop": partial(HopperCost, hopping=True),
+    "hopper_stand": HopperStandCost,
+    "hopper_hop": HopperHopCost,
 }
 
 
