@@ -197,24 +197,15 @@ def test_a_run_from_before_the_sequential_update_continues_with_the_joint_one(tm
     assert "update_order: joint" in (run_dir / "config.yaml").read_text()
 
 
-def test_resume_auto_ignores_keys_training_does_not_read(tmp_path):
-    """A task file that gains planner settings does not stop its older runs from continuing."""
+# A task file that gains planner settings (keys training never reads), or a key added to the learner's node
+# since the run was made (it takes today's default): neither stops an older run from continuing.
+@pytest.mark.parametrize("missing", ["task_planner", "learner.cudagraphs"])
+def test_resume_auto_continues_a_run_made_before_a_key_existed(tmp_path, missing):
     run_dir = tmp_path / "run"
     args = [*ARGS, "resume=auto", f"hydra.run.dir={run_dir}"]
     first = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
-    _as_if_older(run_dir, "task_planner")
-    longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
-    assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
-
-
-def test_resume_auto_continues_a_run_made_before_a_learner_key_existed(tmp_path):
-    """A key added to the learner's node since a run was made takes today's default: the run continues."""
-    run_dir = tmp_path / "run"
-    args = [*ARGS, "resume=auto", f"hydra.run.dir={run_dir}"]
-    first = run_module("ddpg_trl.train", *args, "total_frames=800", cwd=tmp_path)
-    assert first.returncode == 0, first.stderr[-3000:]
-    _as_if_older(run_dir, "learner.cudagraphs")
+    _as_if_older(run_dir, missing)
     longer = run_module("ddpg_trl.train", *args, "total_frames=1200", cwd=tmp_path)
     assert longer.returncode == 0 and "resuming" in longer.stdout, longer.stderr[-3000:]
     assert load_checkpoint(run_dir)["counters"]["frames"] == 1200
