@@ -170,9 +170,10 @@ def upgrade_config(saved: dict) -> dict:
         saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = CHANGED_DEFAULTS[key]
     for key in ("learner", "evaluator", "checkpoint_keep"):
         saved.setdefault(key, copy.deepcopy(defaults[key]))
-    for node in ("learner", "evaluator"):  # keys added to these nodes since (e.g. learner.cudagraphs)
-        for leaf, value in defaults[node].items():
-            saved[node].setdefault(leaf, copy.deepcopy(value))
+    for node in ("learner", "evaluator"):  # keys added to our classes' nodes since (e.g. learner.cudagraphs)
+        if saved[node].get("_target_") == defaults[node]["_target_"]:
+            for leaf, value in defaults[node].items():
+                saved[node].setdefault(leaf, copy.deepcopy(value))
     return saved
 
 
