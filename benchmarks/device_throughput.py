@@ -95,16 +95,16 @@ def state_updates(preset: str, device: str, updates: int, rounds: int, tmp: Path
 
     result, first = {}, fresh(8)
     # The first updates (compilation, capture) timed apart; every variant's losses checked against eager's.
-    reference = [eager.learner.read([eager.learner.update(b.clone())]) for b in first]
+    reference = eager.learner.read([eager.learner.update(b.clone()) for b in first])
     for name, trainer in trainers.items():
         if name == "eager":
             continue
         start = time.perf_counter()
-        got = [trainer.learner.read([trainer.learner.update(b.clone())]) for b in first]
+        got = trainer.learner.read([trainer.learner.update(b.clone()) for b in first])
         result[f"{name}_first_updates_s"] = round(time.perf_counter() - start, 2)
         say(f"{preset} {name}: first updates in {result[f'{name}_first_updates_s']} s")
-        for want, have in zip(reference, got):
-            for key, (w,), (h,) in ((k, want[k], have[k]) for k in want):
+        for key, wanted in reference.items():
+            for w, h in zip(wanted, got[key]):
                 if abs(w - h) > 1e-3 * max(1.0, abs(w)):
                     raise SystemExit(f"{preset} {name}: {key} is {h} where the eager update gives {w}")
     timings = {name: [] for name in trainers}
@@ -119,10 +119,9 @@ def state_updates(preset: str, device: str, updates: int, rounds: int, tmp: Path
     return result
 
 
-def pixel_frames(device: str, seconds: float, tmp: Path, overrides: list[str]) -> dict:
+def pixel_frames(device: str, seconds: float, tmp: Path) -> dict:
     """Agent steps/s and simulator frames/s of the pixel training loop (collect, store, sample, update)."""
-    trainer, cfg = build(tmp / "pixels", device, "experiment=modern_pixels", "init_random_frames=1000",
-                         *overrides)
+    trainer, cfg = build(tmp / "pixels", device, "experiment=modern_pixels", "init_random_frames=1000")
     repeat = int(cfg.env.action_repeat)
     batches = iter(trainer.collector)
     while trainer.frames < 1200:  # past the random frames, so every later batch is learnt from
@@ -136,7 +135,7 @@ def pixel_frames(device: str, seconds: float, tmp: Path, overrides: list[str]) -
     steps_per_s = (trainer.frames - frames) / (time.perf_counter() - start)
     trainer.collector.shutdown()
     return {"agent_steps_per_s": round(steps_per_s, 1), "action_repeat": repeat,
-            "frames_per_s": round(steps_per_s * repeat, 1), "overrides": overrides}
+            "frames_per_s": round(steps_per_s * repeat, 1)}
 
 
 def main() -> None:
@@ -159,7 +158,7 @@ def main() -> None:
         for preset in args.presets:
             figures["state"][preset] = state_updates(preset, args.device, args.updates, args.rounds, Path(tmp))
         if args.pixel_seconds > 0:
-            figures["pixels"] = pixel_frames(args.device, args.pixel_seconds, Path(tmp), [])
+            figures["pixels"] = pixel_frames(args.device, args.pixel_seconds, Path(tmp))
     name = "device_throughput" if args.device.startswith("cuda") else "device_throughput-cpu"
     write_result(name, figures, script="device_throughput.py")
 

@@ -257,7 +257,7 @@ class HopperStandCost:
         return -self.standing(X) * (small + 4) / 5
 
     def final(self, X: np.ndarray) -> np.ndarray:
-        return np.zeros(X.shape[:-1])
+        return np.zeros(X.shape[:-1])  # no terminal term: the sum of the running costs carries the reward
 
 
 class HopperHopCost(HopperStandCost):
@@ -275,9 +275,6 @@ class HopperHopCost(HopperStandCost):
         hopping = rewards.tolerance(S[..., self.speed], bounds=(self.hop_speed, np.inf), margin=self.hop_speed / 2,
                                     value_at_margin=0.5, sigmoid="linear")
         return -self.standing(X) * hopping
-
-    def final(self, X: np.ndarray) -> np.ndarray:
-        return np.zeros(X.shape[:-1])  # the speed is a sensor: the sum of the running costs carries it
 
 
 # task_name -> cost class; a task not listed has no planner yet.
