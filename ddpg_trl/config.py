@@ -152,6 +152,7 @@ def validate(cfg) -> None:
         (cfg.threads > 0, "threads must be positive"),
         (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]
+    checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
     if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
         checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
@@ -242,6 +243,51 @@ def validate(cfg) -> None:
     for ok, message in checks:
         if not ok:
             raise ConfigError(message)
+
+
+def _device_checks(device: str) -> list[tuple[bool, str]]:
+    if not device.startswith("cuda"):
+        return []
+    import torch  # only where a GPU is asked for
+
+    return [(torch.cuda.is_available(),
+             f"device={device}: torch sees no CUDA GPU on this machine (torch.cuda.is_available() is False); "
+             "use device=cpu")]
+
+
+def _network_checks(cfg) -> list[tuple[bool, str]]:
+    # The composed values of the shipped networks' keys; a network of one's own without them is not checked.
+    sizes = OmegaConf.select(cfg, "network.hidden_sizes")
+    if sizes is None:
+        return []
+    sizes = list(sizes)
+    joins = OmegaConf.select(cfg, "network.critic_action_layer", default=0) or 0
+    return [(all(isinstance(h, int) and h > 0 for h in sizes),
+             f"network.hidden_sizes must be positive layer widths, got {sizes}"),
+            (len(sizes) > joins,
+             f"network.hidden_sizes needs more than network.critic_action_layer={joins} widths (the critic's "
+             f"state-only layers, then at least one that sees the action), got {sizes}")]
+
+
+# Exploration keys that scale the noise (OU's sigma, the Gaussian's std and annealed factor): a negative one is
+# a typo, not a noise.
+NOISE_SCALE_KEYS = ("sigma", "std", "sigma_init", "sigma_end", "eps_init", "eps_end")
+
+
+def _exploration_checks(cfg) -> list[tuple[bool, str]]:
+    checks = []
+    for key in NOISE_SCALE_KEYS:
+        value = OmegaConf.select(cfg, f"exploration.{key}")
+        if value is not None:
+            checks.append((value >= 0, f"exploration.{key} must be >= 0 (a noise scale), got {value}"))
+    theta, dt = OmegaConf.select(cfg, "exploration.theta"), OmegaConf.select(cfg, "exploration.dt")
+    if dt is not None:
+        checks.append((dt > 0, f"exploration.dt must be positive, got {dt}"))
+    if theta is not None and dt is not None and dt > 0:
+        # x <- x + theta (mu - x) dt: the process decays back to mu only for 0 <= theta dt < 2.
+        checks.append((0 <= theta * dt < 2, f"exploration.theta must lie in [0, 2 / exploration.dt) = "
+                                            f"[0, {2 / dt:g}) for the noise to stay bounded, got {theta}"))
+    return checks
 
 
 def task_hint(problem: str) -> str:

@@ -119,6 +119,16 @@ CASES = [
      ["network.actor_output_norm=true needs network.batch_norm=true"]),
     ("batch norm and layer norm together", "train", ["+task=pendulum", "network.layer_norm=true"], None,
      ["network.batch_norm and network.layer_norm are exclusive"]),
+    ("no hidden layer", "train", ["+task=pendulum", "network.hidden_sizes=[]"], None,
+     ["network.hidden_sizes needs more than network.critic_action_layer=1 widths"]),
+    ("zero-width layer", "train", ["+task=pendulum", "network.hidden_sizes=[400,0]"], None,
+     ["network.hidden_sizes must be positive layer widths, got [400, 0]"]),
+    ("negative noise scale", "train", ["+task=pendulum", "exploration.sigma=-1"], None,
+     ["exploration.sigma must be >= 0 (a noise scale), got -1"]),
+    ("negative Gaussian noise", "train", ["+task=pendulum", "experiment=modern", "exploration.std=-0.1"], None,
+     ["exploration.std must be >= 0 (a noise scale), got -0.1"]),
+    ("OU noise that never decays", "train", ["+task=pendulum", "exploration.theta=2.5"], None,
+     ["exploration.theta must lie in [0, 2 / exploration.dt) = [0, 2)"]),
     ("run directory exists", "train", ["+task=pendulum", "hydra.run.dir={run}"], None,
      ["already holds a run", "resume="]),
     ("evaluate: no checkpoint given", "evaluate", [], None, ["no checkpoint given", "checkpoint=PATH"]),
@@ -154,9 +164,18 @@ def test_bad_input_gets_one_message_and_touches_nothing(runs, tmp_path, case, co
     assert _snapshot(tmp_path) == prepared  # no run directory made, nothing prepared modified
 
 
+NO_GPU = ("a GPU asked for where there is none", "train", ["+task=pendulum", "device=cuda"], None,
+          ["device=cuda: torch sees no CUDA GPU on this machine"])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA GPU is present: device=cuda is valid here")
+def test_a_gpu_asked_for_where_there_is_none_gets_one_message(runs, tmp_path):
+    test_bad_input_gets_one_message_and_touches_nothing(runs, tmp_path, *NO_GPU)
+
+
 def test_every_case_is_in_the_docs_table():
     table = (REPO / "docs" / "bad_input.md").read_text()
-    for case, _, _, _, words in CASES:
+    for case, _, _, _, words in [*CASES, NO_GPU]:
         assert f"| {case} |" in table, case
         assert words[0] in table, words[0]
 
