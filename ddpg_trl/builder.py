@@ -11,7 +11,9 @@ node               called with
 ``network.actor``  ``observation_spec=`` (see :func:`network_observation_spec`), ``action_spec=``
 ``network.critic`` ``observation_spec=``, ``action_spec=``
 ``exploration``    ``spec=`` (the action spec)
-``loss``           ``actor_network=``, ``value_network=``
+``loss``           ``actor_network=``, ``value_network=``, ``action_spec=``; the optimisers then step the
+                   parameters the loss trains (:func:`~ddpg_trl.loss.trained_parameters`: the loss's own copies
+                   where it keeps them, as TD3's twin critics)
 ``target_update``  ``loss_module=`` (``null``: no target update, for a loss without targets)
 ``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
 ``collector``      ``create_env_fn=`` (a :class:`~ddpg_trl.envs.TrainEnvFactory`: in this process it returns the
@@ -39,6 +41,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict.nn import TensorDictSequential
 
 from ddpg_trl.envs import TrainEnvFactory
+from ddpg_trl.loss import trained_parameters
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
 from ddpg_trl.nstep import NStepReturns
@@ -75,18 +78,20 @@ def build_networks(cfg: DictConfig, env):
     return actor, critic
 
 
-def parameter_groups(module: torch.nn.Module, decay_biases_and_norms: bool) -> list[dict]:
-    """Optimiser parameter groups: with ``decay_biases_and_norms=False`` only weight matrices (tensors of
-    two or more dims) keep the optimiser's weight decay; biases and batch-norm scales and shifts get none.
+def parameter_groups(loss, module: torch.nn.Module, decay_biases_and_norms: bool) -> list[dict]:
+    """Optimiser parameter groups of ``module``'s trained tensors (the loss's copies where it keeps its own,
+    see :func:`~ddpg_trl.loss.trained_parameters`): with ``decay_biases_and_norms=False`` only weight matrices
+    (two or more dims per copy) keep the optimiser's weight decay; biases and batch-norm scales and shifts get
+    none.
 
     Decaying batch norm's scale pulls every normalised activation towards zero, and decaying the output
     bias pulls Q towards zero, neither of which is what an L2 penalty on the weights is for.
     """
-    params = [p for p in module.parameters() if p.requires_grad]
+    params, copies = trained_parameters(loss, module)
     if decay_biases_and_norms:
         return [{"params": params}]
-    groups = [{"params": [p for p in params if p.dim() >= 2]},
-              {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0}]
+    groups = [{"params": [p for p in params if p.dim() - copies >= 2]},
+              {"params": [p for p in params if p.dim() - copies < 2], "weight_decay": 0.0}]
     return [g for g in groups if g["params"]]
 
 
@@ -123,13 +128,13 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     exploration = instantiate(cfg.exploration)(spec=eval_env.action_spec).to(cfg.device)
     policy = TensorDictSequential(actor, exploration)
 
-    loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic)
+    loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic, action_spec=eval_env.action_spec)
     target_update = instantiate(cfg.target_update)(loss_module=loss) if cfg.target_update else None
     decay_all = cfg.optim.decay_biases_and_norms
     learner = instantiate(cfg.learner)(
         actor=actor, critic=critic, loss=loss, target_update=target_update,
-        actor_optimizer=instantiate(cfg.optim.actor)(params=parameter_groups(actor, decay_all)),
-        critic_optimizer=instantiate(cfg.optim.critic)(params=parameter_groups(critic, decay_all)))
+        actor_optimizer=instantiate(cfg.optim.actor)(params=parameter_groups(loss, actor, decay_all)),
+        critic_optimizer=instantiate(cfg.optim.critic)(params=parameter_groups(loss, critic, decay_all)))
 
     buffer = instantiate(cfg.buffer)
     if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n

@@ -4,7 +4,9 @@ update, and nothing of the loop around it (collection, evaluation, logging, chec
 from __future__ import annotations
 
 import math
+from collections import defaultdict
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import torch
@@ -18,6 +20,26 @@ UPDATE_ORDERS = ("sequential", "joint")
 # Eager calls before a CUDA graph is recorded (TorchRL's own examples use 5): the optimisers' state and
 # torch.compile's graphs must exist before the capture.
 CUDAGRAPH_WARMUP = 5
+PRIORITY_KEY = "td_error"  # TorchRL's default priority key, which its losses and buffers share
+
+
+def loss_halves(loss):
+    """A TorchRL loss's critic and actor halves, each ``batch -> (loss, metadata)``, under the names TorchRL
+    gives them: ``loss_value``/``loss_actor`` (``DDPGLoss``) or ``value_loss``/``actor_loss`` (``TD3Loss``).
+
+    Raises:
+        TypeError: when ``loss`` has neither pair.
+    """
+    for critic_name, actor_name in (("loss_value", "loss_actor"), ("value_loss", "actor_loss")):
+        if callable(getattr(loss, critic_name, None)) and callable(getattr(loss, actor_name, None)):
+            return getattr(loss, critic_name), getattr(loss, actor_name)
+    raise TypeError(f"learner.update_order=sequential needs a loss with loss_value/loss_actor or value_loss/actor_loss "
+                    f"methods; {type(loss).__name__} has neither (use learner.update_order=joint)")
+
+
+def _value_key(out) -> str:
+    # The critic's loss in a loss's output: "loss_value" (DDPGLoss) or "loss_qvalue" (TD3Loss).
+    return "loss_value" if "loss_value" in out.keys() else "loss_qvalue"
 
 
 class NonFiniteError(RuntimeError):
@@ -33,9 +55,11 @@ class DDPGLearner:
     Args:
         actor: the deterministic policy mu(s).
         critic: the action-value network Q(s, a).
-        loss: a ``DDPGLoss`` (or a loss with the same outputs) over ``actor`` and ``critic``.
+        loss: a ``DDPGLoss`` or ``TD3Loss`` (or a loss with the same outputs) over ``actor`` and ``critic``. If
+            it has an ``actor_delay`` attribute (``make_td3_loss`` sets one), the actor and the targets step
+            once every that many updates, on the first of each run of them; the critic steps every time.
         target_update: a TorchRL target updater (``SoftUpdate``) over ``loss``, or ``None`` when the loss has
-            no target networks.
+            no target networks; it steps with the actor.
         actor_optimizer: optimiser of the actor's parameters.
         critic_optimizer: optimiser of the critic's parameters.
         update_order: ``"sequential"``: the critic steps, then the actor's loss goes through the updated critic
@@ -72,16 +96,22 @@ class DDPGLearner:
         self.updates, self.cudagraphs = 0, cudagraphs
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         self._modes = ModeSwitch(actor, critic)
+        # A loss may declare that its actor (and the targets) step once every few critic steps (TD3's delay).
+        self.actor_delay = int(getattr(loss, "actor_delay", 1))
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
         wrap = torch.compile if compile else (lambda f: f)
         if update_order == "joint":
             self._joint = wrap(loss)
         else:
-            self._critic_loss, self._actor_loss = wrap(loss.loss_value), wrap(loss.loss_actor)
-        self._update = self._update_step
+            critic_half, actor_half = loss_halves(loss)
+            self._critic_loss, self._actor_loss = wrap(critic_half), wrap(actor_half)
+        # One function per kind of step (with or without the actor's), so that a recorded graph replays one path.
+        self._updates = {True: partial(self._update_step, with_actor=True),
+                         False: partial(self._update_step, with_actor=False)}
         if cudagraphs:
             self._make_capturable()
-            self._update = CudaGraphModule(self._update_step, in_keys=[], out_keys=[], warmup=CUDAGRAPH_WARMUP)
+            self._updates = {k: CudaGraphModule(f, in_keys=[], out_keys=[], warmup=CUDAGRAPH_WARMUP)
+                             for k, f in self._updates.items()}
 
     def set_frames(self, frames: int) -> None:
         """Tell the learning-rate schedule how many frames the run has collected and set the rates it gives
@@ -94,14 +124,18 @@ class DDPGLearner:
         """One gradient step of critic and actor on ``batch``, then a soft target update.
 
         Nothing waits for the device: the figures come back as tensors, and :meth:`read` brings a run of them
-        to the host at once (checking that the losses stayed finite).
+        to the host at once (checking that the losses stayed finite). Each transition's |TD error| (the larger
+        of the twins' where there are several) is written into ``batch`` under ``"td_error"``, where a
+        prioritized buffer's ``update_tensordict_priority`` reads it.
 
         Returns:
-            0-dim tensors ``loss/critic``, ``loss/actor`` and ``train/q_mean`` (the critic's mean estimate on
-            the batch).
+            0-dim tensors ``loss/critic``, ``loss/actor`` (on updates that step the actor) and ``train/q_mean``
+            (the critic's mean estimate on the batch, over the twins of a loss that has several).
         """
-        stats = self._update(batch)
+        stats, td_error = self._updates[self.updates % self.actor_delay == 0](batch)
         self.updates += 1
+        # Where a prioritized buffer reads each transition's new priority (update_tensordict_priority).
+        batch.set(PRIORITY_KEY, td_error)
         return stats
 
     def read(self, stats: Sequence[dict[str, torch.Tensor]]) -> dict[str, list[float]]:
@@ -112,35 +146,49 @@ class DDPGLearner:
         """
         if not stats:
             return {}
-        names = list(stats[0])
-        rows = torch.stack([torch.stack([s[name] for name in names]) for s in stats]).tolist()
-        first = self.updates - len(stats) + 1
-        for i, row in enumerate(rows):
-            for name, value in zip(names, row):
+        values = iter(torch.stack([v for s in stats for v in s.values()]).tolist())
+        first, out = self.updates - len(stats) + 1, defaultdict(list)
+        for i, step in enumerate(stats):  # a delayed actor's loss is in every actor_delay-th update only
+            for name in step:
+                value = next(values)
                 if not math.isfinite(value):
                     raise NonFiniteError(f"{name} is {value} at update {first + i} (frame {self._frames})")
-        return {name: [row[j] for row in rows] for j, name in enumerate(names)}
+                out[name].append(value)
+        return dict(out)
 
-    def _update_step(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """The update proper: tensors in, tensors out, no host synchronisation (what a CUDA graph records)."""
+    def _update_step(self, batch: TensorDictBase, with_actor: bool = True) -> dict[str, torch.Tensor]:
+        """The update proper: tensors in, tensors out, no host synchronisation (what a CUDA graph records).
+        Without ``with_actor`` (the critic stepping alone, between a delayed actor's steps) neither the actor
+        nor the targets move, and there is no ``loss/actor`` to report."""
         with self._modes.mode(True):
             if self.update_order == "joint":
                 out = self._joint(batch)
-                loss_value, loss_actor, pred_value = out["loss_value"], out["loss_actor"], out["pred_value"]
-                # The actor loss sees the critic through detached parameters, so one backward pass gives
-                # each network only its own loss's gradient.
-                self._step(loss_value + loss_actor, self.critic_optimizer, self.actor_optimizer)
+                loss_value, loss_actor, pred_value = out[_value_key(out)], out["loss_actor"], out["pred_value"]
+                # DDPGLoss returns the squared errors; TD3Loss writes their maximum over the twins into the batch.
+                squared = out["td_error"] if "td_error" in out.keys() else batch.get(PRIORITY_KEY)
+                if with_actor:
+                    # The actor loss sees the critic through detached parameters, so one backward pass gives
+                    # each network only its own loss's gradient.
+                    self._step(loss_value + loss_actor, self.critic_optimizer, self.actor_optimizer)
+                else:
+                    self._step(loss_value, self.critic_optimizer)
             else:
                 loss_value, metadata = self._critic_loss(batch)
                 self._step(loss_value, self.critic_optimizer)
-                # The loss reads the critic through a detached view of its parameters: it sees the new ones.
-                loss_actor, _ = self._actor_loss(batch)
-                self._step(loss_actor, self.actor_optimizer)
-                pred_value = metadata["pred_value"]
-        if self.target_update is not None:  # None: no target networks (an ablation)
-            self.target_update.step()
-        return {"loss/critic": loss_value.detach(), "loss/actor": loss_actor.detach(),
-                "train/q_mean": pred_value.detach().mean()}
+                pred_value, squared = metadata["pred_value"], metadata["td_error"]
+                if with_actor:
+                    # The loss reads the critic through a detached view of its parameters: it sees the new ones.
+                    loss_actor, _ = self._actor_loss(batch)
+                    self._step(loss_actor, self.actor_optimizer)
+        stats = {"loss/critic": loss_value.detach(), "train/q_mean": pred_value.detach().mean()}
+        if with_actor:
+            stats["loss/actor"] = loss_actor.detach()
+            if self.target_update is not None:  # None: no target networks (an ablation)
+                self.target_update.step()
+        squared = squared.detach()
+        if squared.dim() > 1:  # one row per twin critic: the larger error, as TD3Loss's own priority
+            squared = squared.max(0).values
+        return stats, squared.sqrt()
 
     def check_parameters(self, frames: int) -> None:
         """Raise :class:`NonFiniteError` (naming ``frames``) if a parameter of the actor or the critic is NaN

@@ -13,9 +13,11 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator, Sequence
 
+import torch
 from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
-from torchrl.objectives import DDPGLoss
+from torchrl.objectives import DDPGLoss, TD3Loss
+from torchrl.objectives.utils import ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
 
@@ -125,9 +127,12 @@ class TargetTD0Estimator(TD0Estimator):
         self._modes = None
 
     def value_estimate(self, tensordict, target_params=None, next_value=None, **kwargs):
-        if self._modes is None:
-            self._modes = ModeSwitch(self.value_network)
-        mode = self._modes.batch_statistics() if self.target_statistics == "batch" else self._modes.mode(False)
+        if self.value_network is None:  # the loss wrote the next value itself (TD3Loss): only the clamp is ours
+            mode = contextlib.nullcontext()
+        else:
+            if self._modes is None:
+                self._modes = ModeSwitch(self.value_network)
+            mode = self._modes.batch_statistics() if self.target_statistics == "batch" else self._modes.mode(False)
         with mode:
             target = super().value_estimate(tensordict, target_params=target_params, next_value=next_value,
                                             **kwargs)
@@ -169,12 +174,14 @@ def make_ddpg_loss(
     loss_function: str = "l2",
     reward_bounds: Sequence[float] | None = None,
     target_statistics: str = "batch",
+    action_spec=None,
 ) -> DDPGLoss:
     """Build ``DDPGLoss`` with its TD(0) value estimator.
 
     Args:
         actor_network: the policy (reads ``"observation"``, writes ``"action"``).
         value_network: the critic (reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``).
+        action_spec: the env's action spec, which the builder hands every loss; DDPG's needs none.
         gamma: discount factor. Default 0.99 (paper).
         delay_actor: keep a target copy of the actor. Default ``True`` (paper).
         delay_value: keep a target copy of the critic. Default ``True`` (paper).
@@ -205,3 +212,116 @@ def make_ddpg_loss(
     # reach the property; TorchRL's own estimator factories assign the private slot the same way.
     loss._value_estimator = estimator
     return loss
+
+
+def make_td3_loss(
+    *,
+    actor_network: nn.Module,
+    value_network: nn.Module,
+    action_spec,
+    gamma: float = 0.99,
+    policy_noise: float = 0.2,
+    noise_clip: float = 0.5,
+    actor_delay: int = 2,
+    num_qvalue_nets: int = 2,
+    loss_function: str = "l2",
+    delay_actor: bool = True,
+    delay_value: bool = True,
+    reward_bounds: Sequence[float] | None = None,
+) -> TD3Loss:
+    """Build TorchRL's ``TD3Loss`` (Fujimoto et al., 2018) over the builder's actor and critic.
+
+    TD3's three changes to DDPG: twin critics, each regressed on the smaller of the two target critics'
+    estimates; target policy smoothing, clipped Gaussian noise on the target action; and a delayed actor, which
+    with the target networks steps once every ``actor_delay`` critic steps. The first two live in
+    ``TD3Loss``; the loss declares the third as its ``actor_delay`` attribute, which the learner reads.
+
+    ``TD3Loss`` keeps the twins' parameters stacked (a leading dimension of ``num_qvalue_nets``), drawn anew
+    within each tensor's range. ``value_network`` is then made the first twin: its parameters and buffers become
+    views of the stacked ones, so what reads the critic module (the evaluator's Q estimates, checkpoints)
+    reads the critic being trained.
+
+    Args:
+        actor_network: the policy (reads ``"observation"``, writes ``"action"``).
+        value_network: the critic (reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``).
+        action_spec: the env's action spec: the smoothed target actions are clipped to its bounds.
+        gamma: discount factor. Default 0.99.
+        policy_noise: std of the Gaussian noise on the target action. Default 0.2 (TD3's).
+        noise_clip: that noise is clipped to ``[-noise_clip, noise_clip]``. Default 0.5 (TD3's).
+        actor_delay: critic steps per actor (and target) step. Default 2 (TD3's).
+        num_qvalue_nets: critics whose minimum gives the target. Default 2 (TD3's).
+        loss_function: critic regression loss: ``"l2"`` (TD3's), ``"l1"`` or ``"smooth_l1"``.
+        delay_actor: keep a target copy of the actor. Default ``True`` (TD3's).
+        delay_value: keep target copies of the critics. Default ``True`` (TD3's).
+        reward_bounds: ``(low, high)`` of every reward: the TD targets are clamped to the discounted returns
+            such rewards allow, as :func:`make_ddpg_loss` does. Default ``None`` (no clamp, TD3's).
+
+    Batch norm (``network.batch_norm``) in the target pass normalises the next states with their own batch
+    statistics, as ``make_ddpg_loss``'s default ``target_statistics="batch"`` does.
+
+    Example:
+        >>> loss = make_td3_loss(actor_network=actor, value_network=critic, action_spec=env.action_spec)  # doctest: +SKIP
+        >>> loss.actor_delay, loss.qvalue_network_params.batch_size                                      # doctest: +SKIP
+        (2, torch.Size([2]))
+    """
+    if actor_delay < 1:
+        raise ValueError(f"loss.actor_delay must be >= 1, got {actor_delay}")
+    loss = TD3Loss(actor_network, value_network, action_spec=action_spec, num_qvalue_nets=num_qvalue_nets,
+                   policy_noise=policy_noise, noise_clip=noise_clip, loss_function=loss_function,
+                   delay_actor=delay_actor, delay_qvalue=delay_value)
+    if reward_bounds is None:
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+    else:  # TorchRL's TD(0) with the clamp (TD3Loss computes the next value and hands it to the estimator)
+        estimator = TargetTD0Estimator(gamma=gamma, value_network=None,
+                                       target_bounds=discounted_bounds(reward_bounds, gamma))
+        keys = loss.tensor_keys
+        estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
+                           terminated=keys.terminated)
+        loss._value_estimator = estimator
+    loss.actor_delay = actor_delay
+    view_first_copy(loss.qvalue_network_params, value_network)
+    return loss
+
+
+def view_first_copy(stacked, module: nn.Module) -> None:
+    """Make ``module``'s parameters and buffers views of the first copy in ``stacked`` (a loss's parameters of
+    several copies of ``module``, with a leading copy dimension), so that ``module`` computes with that copy's
+    current values.
+
+    Args:
+        stacked: a ``TensorDictParams`` with batch size ``[copies]``, keyed like ``module``'s state.
+        module: the module whose tensors become the views.
+    """
+    for key, value in stacked.items(True, True):
+        *path, name = key
+        owner = module.get_submodule(".".join(path))
+        view = value.data[0]  # shares the stacked storage: every in-place step of the copies shows here
+        if name in owner._parameters:
+            owner._parameters[name] = nn.Parameter(view, requires_grad=False)
+        else:
+            owner._buffers[name] = view
+
+
+def trained_parameters(loss: nn.Module, module: nn.Module) -> tuple[list[torch.Tensor], int]:
+    """The tensors an optimiser of ``module`` must step, and how many leading copy dimensions they carry.
+
+    A TorchRL loss keeps each network's parameters as ``<name>_params`` beside the network ``<name>``. Where
+    they are the module's own (DDPG), the module's parameters are returned in its order (which checkpoints of
+    optimiser state rely on); where the loss holds its own copies (TD3's twin critics), those.
+
+    Args:
+        loss: a TorchRL ``LossModule``.
+        module: one of the networks the loss was built over.
+
+    Example:
+        >>> params, copies = trained_parameters(loss, critic)   # doctest: +SKIP
+    """
+    own = [p for p in module.parameters() if p.requires_grad]
+    for name, params in loss.named_children():
+        if name.startswith("target_") or not name.endswith("_params") or loss.__dict__.get(name[:-7]) is not module:
+            continue
+        held = [p for p in params.values(True, True) if isinstance(p, nn.Parameter) and p.requires_grad]
+        if {id(p) for p in held} == {id(p) for p in own}:
+            return own, 0
+        return held, params.batch_dims
+    return own, 0

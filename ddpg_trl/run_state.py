@@ -1,7 +1,7 @@
 """The run state: what a checkpoint holds, and how a run is restored from one.
 
 A checkpoint gathers the ``state_dict`` of every component that has one (the learner, the exploration
-module, the collector, the loop's own counters) and, through adapters, what has none: the replay buffer
+module, the collector, the replay's sampler, the loop's own counters) and, through adapters, what has none: the replay buffer
 (its contents go to the incremental journal under ``run_dir/replay``; the checkpoint keeps the write count
 and the n-step transitions still pending), the environments' simulator states (``ddpg_trl.state``), and
 the process's random generators (TorchRL's ``GlobalRNGState``: Python, NumPy, torch and, on a GPU, CUDA).
@@ -60,6 +60,7 @@ class RunState:
             "loop": self.loop.state_dict(),
             "counters": {"frames": self.loop.frames, "replay_written": self.buffer.write_count},
             "replay_pending": pending_state(self.buffer),  # n-step returns not yet complete
+            "replay_sampler": self.buffer.sampler.state_dict(),  # prioritized replay's priorities ({} if uniform)
             "collector": self._collector_state(),
             "envs": {"train": env_state(self.train_env) if self._steps_own_env() else None,
                      "eval": env_state(self.eval_env)},
@@ -85,6 +86,8 @@ class RunState:
         self.loop.load_state_dict(state["loop"])
         self.journal.restore(self.buffer, state["counters"]["replay_written"])
         set_pending_state(self.buffer, state["replay_pending"])
+        if state.get("replay_sampler"):  # after the refill, which gave every restored transition a fresh priority
+            self.buffer.sampler.load_state_dict(state["replay_sampler"])
         collector = state["collector"]
         if collector is not None:
             # Collectors that take options (TorchRL's single-process one) are told that the policy's weights may

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from tensordict import TensorDictBase
+from torchrl.data import PrioritizedSampler
 from tqdm import tqdm
 
 from ddpg_trl.divergence import QRangeGuard
@@ -66,8 +67,9 @@ class DDPGTrainer:
         sample_ahead: at most this many of a batch's minibatches are drawn from the replay in one call. A
             uniform sampler then makes the same draws as one call per update, for a fraction of the cost
             (0.3 ms of a paper-preset update on a CPU); a random augmentation of the batch then draws its
-            shifts in another order. 1 draws one per update, for a sampler whose priorities change with every
-            update.
+            shifts in another order. 1 draws one per update. With a ``PrioritizedSampler`` every minibatch is
+            drawn on its own, after the previous update's priorities are written back
+            (``buffer.update_tensordict_priority``), whatever this says.
         progress: show a tqdm progress bar.
         device: where sampled batches are moved to (the learner's networks live there).
         reward_range: ``[low, high]`` of the task's every reward (``None``: unbounded). When the critic's mean
@@ -96,6 +98,7 @@ class DDPGTrainer:
         self.utd_ratio, self.log_every, self.progress, self.device = utd_ratio, log_every, progress, device
         self.policy_sync_every, self._synced_at = policy_sync_every, 0  # the learner's update count then
         self.sample_ahead = sample_ahead
+        self._prioritized = isinstance(getattr(buffer, "sampler", None), PrioritizedSampler)
         self.q_guard = QRangeGuard(reward_range, gamma, q_range_tolerance)
         self.frames = self.physics_errors = 0
         self.last_eval_return, self._last_eval_frames, self._fps = float("nan"), None, float("nan")
@@ -171,10 +174,16 @@ class DDPGTrainer:
             return
         self._owed_updates += frames * self.utd_ratio
         self.learner.set_frames(self.frames)
+        if hasattr(self.buffer.sampler, "set_frames"):  # a schedule of the sampler's own (prioritized replay's beta)
+            self.buffer.sampler.set_frames(self.frames)
         stats = []
         while self._owed_updates >= 1:
-            n = min(int(self._owed_updates), self.sample_ahead)
-            stats += [self.learner.update(batch) for batch in self.sample_minibatches(n)]
+            # Priorities change with every update: then each minibatch is drawn after the last one's are written.
+            n = 1 if self._prioritized else min(int(self._owed_updates), self.sample_ahead)
+            for batch in self.sample_minibatches(n):
+                stats.append(self.learner.update(batch))
+                if self._prioritized:  # the update wrote each transition's |TD error| into the batch
+                    self.buffer.update_tensordict_priority(batch)
             self._owed_updates -= n
         # One transfer from the device for the batch's updates, not three per update.
         for name, values in self.learner.read(stats).items():

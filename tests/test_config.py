@@ -21,7 +21,7 @@ def test_all_documented_tasks_are_shipped():
     assert PAPER_TASKS <= set(TASKS)
 
 
-@pytest.mark.parametrize("experiment", ["paper", "modern", "modern_ln", "modern_plus"])
+@pytest.mark.parametrize("experiment", ["paper", "modern", "modern_ln", "modern_plus", "td3"])
 @pytest.mark.parametrize("task", TASKS)
 def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     trainer = build(tmp_path, f"experiment={experiment}", task=task)
@@ -39,9 +39,10 @@ def test_every_task_and_preset_instantiates(tmp_path, task, experiment):
     reward_range = trainer.run_state.config["reward_range"]  # the task's own, as the run recorded it
     bounded = experiment == "modern_plus" and reward_range is not None
     expected = pytest.approx([r / (1 - 0.99) for r in reward_range]) if bounded else None
-    bounds = trainer.learner.loss.value_estimator.target_bounds
+    bounds = getattr(trainer.learner.loss.value_estimator, "target_bounds", None)
     assert (None if bounds is None else list(bounds)) == expected
-    assert trainer.buffer.batch_size == (64 if experiment == "paper" else 256)
+    assert trainer.buffer.batch_size == {"paper": 64, "td3": 100}.get(experiment, 256)
+    assert trainer.learner.actor_delay == (2 if experiment == "td3" else 1)
 
 
 def test_modern_preset_values():

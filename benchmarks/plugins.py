@@ -1,0 +1,98 @@
+"""The plug-ins' learning curves from states: TD3 (`experiment=td3`) and TD3 with prioritized replay beside
+`modern_plus`, several seeds.
+
+    python benchmarks/plugins.py [--tasks cartpole_swingup cheetah_run] [--variants td3 td3_prioritized modern_plus]
+                                 [--seeds 0 1 2 3 4] [--frames 100000] [--jobs 2] [--collect]
+
+Each run is `python -m ddpg_trl.train +task=TASK OVERRIDES seed=S resume=auto` in
+`benchmarks/runs/plugins/VARIANT/TASK_seedS`, so a run stopped by the end of a session continues where its
+last checkpoint left it when the command is given again; runs that have reached `--frames` are not started.
+`--collect` summarises the runs as they stand. Writes `benchmarks/results/plugins.json` (every seed's curve,
+the median curve, the finals, the medians' ratios, and the goal: a TD3 median of 850 on cartpole_swingup at
+100k steps, about what published TD3 reaches on the DeepMind Control Suite from states) and prints it as its
+last line. Prioritized replay's cost in steps/s is `benchmarks/throughput.py`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from _common import write_result  # noqa: E402
+from paper_preset import reached, seed_summary, spread  # noqa: E402
+
+REPO = HERE.parent
+RUNS = HERE / "runs" / "plugins"
+EVAL_EVERY = 10_000
+GOAL = {"cartpole_swingup": 850.0}
+VARIANTS = {"td3": ["experiment=td3"], "td3_prioritized": ["experiment=td3", "buffer=prioritized"],
+            "modern_plus": ["experiment=modern_plus"]}
+
+
+def command(variant: str, task: str, seed: int, frames: int, run_dir: Path) -> list[str]:
+    return [sys.executable, "-m", "ddpg_trl.train", f"+task={task}", *VARIANTS[variant], f"seed={seed}",
+            f"total_frames={frames}", f"eval_every={EVAL_EVERY}", "eval_episodes=5", "checkpoint_every=25000",
+            "logger=none", "progress=false", "threads=1", "resume=auto", f"hydra.run.dir={run_dir}"]
+
+
+def run(variant: str, task: str, seed: int, frames: int) -> None:
+    run_dir = RUNS / variant / f"{task}_seed{seed}"
+    if reached(run_dir) >= frames:
+        return
+    proc = subprocess.run(command(variant, task, seed, frames, run_dir), cwd=REPO, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"{variant} {task} seed {seed} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)
+
+
+def summary(task: str, variants: list[str], seeds: list[int], frames: int) -> dict:
+    out: dict = {"frames": frames, "seeds": seeds, "variants": {}}
+    for variant in variants:
+        per_seed = {f"seed{s}": x for s in seeds if (x := seed_summary(RUNS / variant / f"{task}_seed{s}", frames))}
+        stats = spread(per_seed) if per_seed else {}
+        finals = [s["final_return"] for s in per_seed.values()]
+        out["variants"][variant] = {
+            "seeds": per_seed,
+            "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
+            "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
+            "max_curve": [[f, hi] for f, (_, _, hi) in stats.items()],
+            "final_returns": finals,
+            "median_final_return": statistics.median(finals) if finals else None,
+            "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
+        }
+    medians = {p: v["median_final_return"] for p, v in out["variants"].items()}
+    td3 = medians.get("td3")
+    for name, (a, b) in {"td3_over_modern_plus": ("td3", "modern_plus"),
+                         "prioritized_over_uniform": ("td3_prioritized", "td3")}.items():
+        if medians.get(a) is not None and medians.get(b):
+            out[name] = round(medians[a] / medians[b], 3)
+    if task in GOAL and td3 is not None:
+        out["goal"] = {"median_final_return_at_least": GOAL[task], "met": td3 >= GOAL[task],
+                       "complete": out["variants"]["td3"]["complete"]}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=["cartpole_swingup", "cheetah_run"])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--frames", type=int, default=100_000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--collect", action="store_true", help="summarise the runs as they stand; train nothing")
+    args = parser.parse_args()
+    if not args.collect:
+        jobs = [(v, t, s) for t in args.tasks for s in args.seeds for v in args.variants]
+        with ThreadPoolExecutor(args.jobs) as pool:
+            list(pool.map(lambda j: run(*j, args.frames), jobs))
+    write_result("plugins", {"eval_every": EVAL_EVERY, "variants": {v: VARIANTS[v] for v in args.variants},
+                             "tasks": {t: summary(t, args.variants, args.seeds, args.frames) for t in args.tasks}})
+
+
+if __name__ == "__main__":
+    main()
