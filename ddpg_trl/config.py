@@ -154,12 +154,15 @@ def validate(cfg) -> None:
     ]
     checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
-    if cfg.obs != "state" and not target.endswith("make_dmcontrol_pixel_env"):
-        checks.append((False, f"obs={cfg.obs} needs a dm_control task; {cfg.task_name} is not one (env: {target})"))
+    if cfg.obs != "state" and not getattr(_declared(target), "pixel_observations", False):
+        checks.append((False, f"obs={cfg.obs} needs an env that renders pixels; {cfg.task_name}'s env ({target}) "
+                              "declares none (a dm_control task renders them; an env factory of your own "
+                              "declares it with ddpg_trl.pixel_env.pixel_observations)"))
     if cfg.obs != "state" and cfg.preset in ("modern", "modern_ln", "modern_plus"):
         checks.append((False, f"experiment={cfg.preset} is a low-dimensional preset; for pixels use "
                               "experiment=modern_pixels"))
-    if cfg.n_steps > 1 and "FrameStack" in str(OmegaConf.select(cfg, "buffer.storage._target_", default="")):
+    storage = _declared(str(OmegaConf.select(cfg, "buffer.storage._target_", default="")))
+    if cfg.n_steps > 1 and not getattr(storage, "stores_whole_transitions", True):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
                               "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))
     num_envs = OmegaConf.select(cfg, "collector.num_envs", default=1)
@@ -243,6 +246,19 @@ def validate(cfg) -> None:
     for ok, message in checks:
         if not ok:
             raise ConfigError(message)
+
+
+def _declared(target: str):
+    """The class or function a ``_target_`` names, to read what it declares (``None`` if it cannot be imported:
+    instantiating it will then say why)."""
+    if not target:
+        return None
+    from hydra.utils import get_object
+
+    try:
+        return get_object(target)
+    except Exception:  # noqa: BLE001 - any import failure is reported when the node is instantiated
+        return None
 
 
 def _device_checks(device: str) -> list[tuple[bool, str]]:

@@ -39,6 +39,10 @@ FRAME_END, EPISODE_START = "_frame_end", "_episode_start"
 class _FrameStack:
     """The frame ring and stack bookkeeping shared by the in-memory and memory-mapped storages."""
 
+    # Declared for start-up checks (ddpg_trl.config): a stored row is one frame, not a whole transition, so
+    # n-step returns cannot be written into it.
+    stores_whole_transitions = False
+
     def _setup(self, frame_stack: int, stack_mode: str, pixel_key: str, frame_capacity: int,
                frame_storage) -> None:
         if stack_mode not in ("paper", "agent"):

@@ -137,6 +137,21 @@ class RepeatedPixels(dm_pixels.Wrapper):
         self._env.close()
 
 
+def pixel_observations(factory):
+    """Declare that an env factory's envs observe ``"pixels"`` (what ``obs=pixels`` and the pixel networks
+    need): start-up checks read the mark from the factory named in ``env._target_``.
+
+    Example:
+        >>> @pixel_observations
+        ... def make_my_pixel_env(*, seed=None, **kwargs): ...
+        >>> make_my_pixel_env.pixel_observations
+        True
+    """
+    factory.pixel_observations = True
+    return factory
+
+
+@pixel_observations
 def make_dmcontrol_pixel_env(
     domain: str,
     task: str,

@@ -7,6 +7,8 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import TanhModule
 
+from ddpg_trl.pixel_env import pixel_observations
+
 
 def make_linear_actor(*, observation_spec, action_spec, **unused):
     """A linear policy: same call contract as ``ddpg_trl.networks.make_actor``."""
@@ -63,3 +65,18 @@ def make_scaled_reward_env(*, scale: float, **kwargs):
     env = make_dmcontrol_env(**kwargs)
     env.append_transform(RewardScaling(loc=0.0, scale=scale))
     return env
+
+
+def _gray_pixel_env(**kwargs):
+    from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
+
+    return make_dmcontrol_pixel_env(**{**kwargs, "grayscale": True})
+
+
+# A pixel env of one's own: dm_control frames in grayscale, declared as observing pixels for the start-up checks.
+make_gray_pixel_env = pixel_observations(_gray_pixel_env)
+
+
+def make_undeclared_pixel_env(**kwargs):
+    """The same env without the declaration: start-up checks cannot know that it renders pixels."""
+    return _gray_pixel_env(**kwargs)

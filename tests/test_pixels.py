@@ -194,8 +194,20 @@ def test_a_tiny_pixel_run_trains_evaluates_and_checkpoints(tmp_path, extra):
     assert (run_dir / "checkpoints").is_dir()
 
 
+def test_a_pixel_env_from_outside_the_package_passes_the_start_up_checks_and_trains(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", "obs=pixels",
+                      "env._target_=tests.components.make_gray_pixel_env", *PIXEL_TINY, f"hydra.run.dir={run_dir}",
+                      cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert read_metrics(run_dir)[-1]["frames"] == 300
+    undeclared = run_module("ddpg_trl.train", "+task=cartpole_swingup", "obs=pixels",
+                            "env._target_=tests.components.make_undeclared_pixel_env", *PIXEL_TINY, cwd=tmp_path)
+    assert undeclared.returncode != 0 and "declares it with ddpg_trl.pixel_env.pixel_observations" in undeclared.stderr
+
+
 @pytest.mark.parametrize("overrides, message", [
-    (["+task=pendulum", "obs=pixels"], "obs=pixels needs a dm_control task; pendulum is not one"),
+    (["+task=pendulum", "obs=pixels"], "obs=pixels needs an env that renders pixels; pendulum's env"),
     (["+task=cartpole_swingup", "experiment=modern", "obs=pixels"], "for pixels use experiment=modern_pixels"),
     (["+task=cartpole_swingup", "experiment=modern_ln", "obs=pixels"], "experiment=modern_ln is a low-dimensional"),
 ])
