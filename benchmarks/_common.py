@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import shlex
+import subprocess
 import sys
 from pathlib import Path
 
@@ -47,3 +48,24 @@ def write_result(name: str, figures: dict, script: str | None = None) -> dict:
     (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result))
     return result
+
+
+def rows_of(run_dir: Path) -> list[dict]:
+    """The rows of a run's ``metrics.jsonl`` (none if it has not started)."""
+    path = run_dir / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
+def reached(run_dir: Path) -> int:
+    """The frames of a run's last evaluation (-1 before its first)."""
+    return max((r["frames"] for r in rows_of(run_dir) if "eval/return_mean" in r), default=-1)
+
+
+def train_until(run_dir: Path, command: list[str], frames: int, label: str, cwd: Path) -> None:
+    """Run ``command`` (a resumable training run in ``run_dir``) unless the run has been evaluated at
+    ``frames`` already; a failure is reported on stderr, and the other runs go on."""
+    if reached(run_dir) >= frames:
+        return
+    proc = subprocess.run(command, cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"{label} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)

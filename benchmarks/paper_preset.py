@@ -17,13 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, write_result  # noqa: E402
+from _common import RESULTS, rows_of, train_until, write_result  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -52,22 +51,9 @@ def command(impl: str, task: str, seed: int, frames: int, run_dir: Path) -> list
             str(frames), "--eval-every", str(EVAL_EVERY), "--out", str(run_dir), *REFERENCE_FLAGS]
 
 
-def rows_of(run_dir: Path) -> list[dict]:
-    path = run_dir / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
-
-
-def reached(run_dir: Path) -> int:
-    return max((r["frames"] for r in rows_of(run_dir) if "eval/return_mean" in r), default=-1)
-
-
 def run(impl: str, task: str, seed: int, frames: int) -> None:
     run_dir = RUNS / impl / f"{task}_seed{seed}"
-    if reached(run_dir) >= frames:
-        return
-    proc = subprocess.run(command(impl, task, seed, frames, run_dir), cwd=REPO, capture_output=True, text=True)
-    if proc.returncode != 0:
-        print(f"{impl} {task} seed {seed} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)
+    train_until(run_dir, command(impl, task, seed, frames, run_dir), frames, f"{impl} {task} seed {seed}", REPO)
 
 
 def seed_summary(run_dir: Path, frames: int) -> dict | None:

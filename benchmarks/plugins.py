@@ -17,15 +17,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from _common import write_result  # noqa: E402
-from paper_preset import reached, seed_summary, spread  # noqa: E402
+from _common import train_until, write_result  # noqa: E402
+from paper_preset import seed_summary, spread  # noqa: E402
 
 REPO = HERE.parent
 RUNS = HERE / "runs" / "plugins"
@@ -43,11 +42,7 @@ def command(variant: str, task: str, seed: int, frames: int, run_dir: Path) -> l
 
 def run(variant: str, task: str, seed: int, frames: int) -> None:
     run_dir = RUNS / variant / f"{task}_seed{seed}"
-    if reached(run_dir) >= frames:
-        return
-    proc = subprocess.run(command(variant, task, seed, frames, run_dir), cwd=REPO, capture_output=True, text=True)
-    if proc.returncode != 0:
-        print(f"{variant} {task} seed {seed} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)
+    train_until(run_dir, command(variant, task, seed, frames, run_dir), frames, f"{variant} {task} seed {seed}", REPO)
 
 
 def summary(task: str, variants: list[str], seeds: list[int], frames: int) -> dict:

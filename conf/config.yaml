@@ -7,10 +7,7 @@ defaults:
   - exploration: ou
   - buffer: memory
   - loss: ddpg
-  - target_update: soft
-  - optim: adam
   - collector: default
-  - trainer: default
   - logger: csv
   - obs: state          # state | pixels | pixels_state
   - experiment: paper
@@ -31,12 +28,56 @@ progress: true
 checkpoint_keep: 3       # checkpoint files kept, newest first (0: every one)
 run_dir: ${hydra:runtime.output_dir}
 
+# Adam for both networks; weight decay 1e-2 on the critic only (paper), applied decoupled from Adam's moments
+# (AdamW: w <- w - lr * 1e-2 * w each step). The paper does not give its form; as an L2 term through Adam it
+# flattens the critic's action dependence and the policy never moves (docs/paper_preset.md).
+optim:
+  final_lr_scale: 1.0       # rates fall linearly to this fraction by total_frames (1: constant, paper)
+  decay_biases_and_norms: false   # weight decay on weight matrices only, not on biases and batch-norm affine
+  actor:
+    _target_: torch.optim.Adam
+    _partial_: true
+    lr: 1.0e-4
+    weight_decay: 0.0
+    fused: true             # one fused kernel per step: about 3x faster than the loop on CPU
+  critic:
+    _target_: torch.optim.AdamW   # with weight_decay 0 (the modern presets) it is exactly Adam
+    _partial_: true
+    lr: 1.0e-3
+    weight_decay: 1.0e-2
+    fused: true
+
+# theta' <- tau * theta + (1 - tau) * theta' after every gradient step, for weights and batch-norm
+# statistics (TorchRL's SoftUpdate, extended to buffers: see ddpg_trl/target_update.py).
+target_update:
+  _target_: ddpg_trl.target_update.SoftUpdateWithStatistics
+  _partial_: true
+  tau: 0.001
+
+# The training loop (ddpg_trl/trainer.py): what it does when, in collected frames.
+trainer:
+  _target_: ddpg_trl.trainer.DDPGTrainer
+  _partial_: true
+  total_frames: ${total_frames}
+  init_random_frames: ${init_random_frames}
+  eval_every: ${eval_every}
+  checkpoint_every: ${checkpoint_every}
+  utd_ratio: 1.0            # gradient steps per collected frame (paper: one per environment step)
+  log_every: 1000           # frames between logged loss averages and frames/s
+  sample_ahead: 16           # minibatches drawn from the replay in one call (1: one per update)
+  policy_sync_every: ${oc.select:collector.policy_sync_every,0}  # the collector node's (0: never)
+  progress: ${progress}
+  device: ${device}           # sampled batches go here (the networks live there)
+  reward_range: ${step_reward_range}  # the critic's mean Q is checked against reward_range / (1 - gamma); null: never
+  q_range_tolerance: 0.05    # slack of that check, as a fraction of the range's width
+  gamma: ${loss.gamma}
+
 # The update (ddpg_trl/learner.py): losses, optimisers, learning-rate schedule, target update.
 learner:
   _target_: ddpg_trl.learner.DDPGLearner
   _partial_: true
   update_order: sequential  # critic step, then the actor's loss through the updated critic (paper); joint: one pass, both through the critic before its step
-  final_lr_scale: ${oc.select:optim.final_lr_scale,1.0}  # an optim group of your own may leave it out
+  final_lr_scale: ${oc.select:optim.final_lr_scale,1.0}  # an optim node of your own may leave it out
   total_frames: ${total_frames}
   init_random_frames: ${init_random_frames}
   compile: false           # torch.compile the loss's forward and backward passes

@@ -121,7 +121,8 @@ class DDPGLearner:
             self._anneal_learning_rates()
 
     def update(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One gradient step of critic and actor on ``batch``, then a soft target update.
+        """One gradient step of the critic on ``batch`` and, unless a delayed actor waits this time, one of the
+        actor followed by the soft target update.
 
         Nothing waits for the device: the figures come back as tensors, and :meth:`read` brings a run of them
         to the host at once (checking that the losses stayed finite). Each transition's |TD error| (the larger
@@ -156,10 +157,12 @@ class DDPGLearner:
                 out[name].append(value)
         return dict(out)
 
-    def _update_step(self, batch: TensorDictBase, with_actor: bool = True) -> dict[str, torch.Tensor]:
+    def _update_step(self, batch: TensorDictBase,
+                     with_actor: bool = True) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """The update proper: tensors in, tensors out, no host synchronisation (what a CUDA graph records).
         Without ``with_actor`` (the critic stepping alone, between a delayed actor's steps) neither the actor
-        nor the targets move, and there is no ``loss/actor`` to report."""
+        nor the targets move, and there is no ``loss/actor`` to report. Returns the figures and each
+        transition's |TD error|."""
         with self._modes.mode(True):
             if self.update_order == "joint":
                 out = self._joint(batch)

@@ -67,6 +67,8 @@ class Run:
         name: its path relative to the sweep directory (how the report names it).
         task: ``task_name`` of its config.
         preset, obs, ablation: what its setting is made of (defaults "paper", "state", "none").
+        components: the algorithm's component groups its command chose, e.g. ``"loss=td3"`` (from Hydra's
+            record of the command line, ``.hydra/overrides.yaml``; empty when it chose none or left no record).
         seed: its ``seed``.
         gamma: ``loss.gamma``, the discount of the observed returns in ``q_calibration.jsonl``.
         frames: the frames of its evaluations, in order.
@@ -89,11 +91,14 @@ class Run:
     returns: list[float]
     calibration: tuple[list[float], list[float]] | None
     versions: list[dict] = field(default_factory=list)
+    components: str = ""
 
     @property
     def setting(self) -> str:
-        """``preset / obs`` with ``/ ablation`` appended unless it is "none", e.g. "paper / state"."""
-        parts = [self.preset, self.obs] + ([self.ablation] if self.ablation != NO_ABLATION else [])
+        """``preset / obs``, then the chosen components and the ablation where there are any, e.g.
+        "paper / state" or "paper / state / loss=td3"."""
+        parts = [self.preset, self.obs, *([self.components] if self.components else []),
+                 *([self.ablation] if self.ablation != NO_ABLATION else [])]
         return " / ".join(parts)
 
     @property
@@ -155,7 +160,8 @@ def _load_run(run_dir: Path, name: str) -> Run:
                    frames=[int(r["frames"]) for r in evals],
                    returns=[float(r["eval/return_mean"]) for r in evals],
                    calibration=_last_calibration(run_dir / "q_calibration.jsonl"),
-                   versions=[entry["versions"] for entry in read_versions(run_dir)])
+                   versions=[entry["versions"] for entry in read_versions(run_dir)],
+                   components=_chosen_components(run_dir))
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise ReportError(f"config.yaml or metrics.jsonl lacks a usable {err}") from err
 
@@ -187,7 +193,22 @@ def _last_calibration(path: Path) -> tuple[list[float], list[float]] | None:
 
 
 def _setting_key(run: Run) -> tuple:
-    return run.preset, run.obs, run.ablation != NO_ABLATION, run.ablation
+    return run.preset, run.obs, run.components, run.ablation != NO_ABLATION, run.ablation
+
+
+# Config groups that change the algorithm: a run whose command chose one is a setting of its own.
+COMPONENT_GROUPS = ("loss", "buffer", "exploration", "network")
+
+
+def _chosen_components(run_dir: Path) -> str:
+    """``"loss=td3, buffer=prioritized"``: the component groups of the run's command line, in that order."""
+    path = run_dir / ".hydra" / "overrides.yaml"
+    try:
+        overrides = yaml.safe_load(path.read_text()) if path.is_file() else []
+    except (yaml.YAMLError, OSError):
+        return ""
+    chosen = dict(o.split("=", 1) for o in overrides or [] if isinstance(o, str) and "=" in o)
+    return ", ".join(f"{g}={chosen[g]}" for g in COMPONENT_GROUPS if g in chosen)
 
 
 def _relative(path: Path, root: Path) -> str:

@@ -1,16 +1,13 @@
 """Prioritized replay (``buffer=prioritized``): priorities from the critic's TD errors, importance weights in the
-loss, beta's schedule, and exact resume with the priorities kept."""
+loss, and beta's schedule (exact resume with the priorities kept: tests/test_resume.py)."""
 
 from __future__ import annotations
-
-import signal
 
 import pytest
 import torch
 
 from ddpg_trl.prioritized import AnnealedPrioritizedSampler
 from tests.conftest import build, fill
-from tests.test_resume import _comparable, _frames_logged, _resume, _start, _wait_until
 
 
 def _priorities(sampler, index: torch.Tensor) -> torch.Tensor:
@@ -73,16 +70,3 @@ def test_beta_anneals_with_the_frames_and_the_loop_tells_it(tmp_path):
     trainer.frames = 1000  # as if the loop had collected that many
     trainer._learn(10)
     assert trainer.buffer.sampler.beta == pytest.approx(0.4 + 0.6 * 1000 / 2000)
-
-
-def test_a_killed_prioritized_run_resumes_to_the_same_metrics(tmp_path):
-    # Resumed, the buffer is refilled from its journal and then given back every transition's priority.
-    full = tmp_path / "full"
-    assert _start(full, "buffer=prioritized", "total_frames=1600").wait(300) == 0
-    run_dir = tmp_path / "run"
-    proc = _start(run_dir, "buffer=prioritized", "total_frames=1600")
-    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    _resume(run_dir)
-    assert _comparable(run_dir) == _comparable(full)

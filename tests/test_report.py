@@ -217,3 +217,15 @@ def test_runs_with_other_versions_are_counted_apart(sweep, tmp_path):
     text = write_report(root).read_text()
     assert "| torch | 0.0.1 (1 runs), not recorded (1 runs) |" in text
     assert metadata.version("torch") not in text.split("## Software")[1].split("## Runs")[0]
+
+
+def test_a_component_chosen_on_the_command_line_is_a_setting_of_its_own(sweep, tmp_path):
+    swept = shutil.copytree(sweep, tmp_path / "sweep")
+    td3 = run_module("ddpg_trl.train", "-m", "+task=pendulum", "loss=td3", "seed=0", *TINY, "logger=none",
+                     f"hydra.sweep.dir={swept}", "hydra.sweep.subdir=td3_${hydra.job.num}", cwd=tmp_path)
+    assert td3.returncode == 0, td3.stderr[-3000:]
+    settings = {run.name: run.setting for run in load_runs(swept)}
+    assert settings["td3_0"] == "paper / state / loss=td3"
+    assert sorted(v for k, v in settings.items() if k != "td3_0" and "ablation" not in k) == ["paper / state"] * 2
+    rows = {row["setting"]: row["n"] for row in summarise(load_runs(swept))}
+    assert rows["paper / state / loss=td3"] == 1 and rows["paper / state"] == 2

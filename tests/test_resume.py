@@ -103,6 +103,21 @@ def test_n_step_run_resumes_exactly_with_the_returns_it_held_back(tmp_path):
     assert _comparable(run_dir) == _comparable(full)
 
 
+@pytest.mark.parametrize("plugin", ["loss=td3", "buffer=prioritized"])
+def test_a_killed_plugin_run_resumes_to_the_same_metrics(tmp_path, plugin):
+    # TD3's twins, their targets and the actor's delay phase; prioritized replay's priorities, which the
+    # resumed buffer gets back after the journal has refilled it.
+    full = tmp_path / "full"
+    assert _start(full, plugin, "total_frames=1600").wait(300) == 0
+    run_dir = tmp_path / "run"
+    proc = _start(run_dir, plugin, "total_frames=1600")
+    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    _resume(run_dir)
+    assert _comparable(run_dir) == _comparable(full)
+
+
 def test_a_finished_run_extends_with_total_frames(tmp_path):
     run_dir = tmp_path / "run"
     proc = _start(run_dir, "total_frames=800")

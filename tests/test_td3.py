@@ -1,8 +1,7 @@
-"""TD3 as a plug-in (``loss=td3``): its three mechanisms on fixed batches, and real runs with it."""
+"""TD3 as a plug-in (``loss=td3``): its three mechanisms on fixed batches, and real runs with it (exact resume:
+tests/test_resume.py)."""
 
 from __future__ import annotations
-
-import signal
 
 import pytest
 import torch
@@ -11,7 +10,6 @@ from torch import nn
 
 from ddpg_trl.loss import make_td3_loss
 from tests.conftest import TINY, build, fill, run_module, update
-from tests.test_resume import _comparable, _frames_logged, _resume, _start, _wait_until
 
 
 def _twin_target_by_hand(loss, critic, batch, gamma):
@@ -130,16 +128,3 @@ def test_td3_trains_from_the_command_line(tmp_path, overrides):
                       f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "final eval/return_mean" in proc.stdout
-
-
-def test_a_killed_td3_run_resumes_to_the_same_metrics(tmp_path):
-    # The twins, their targets and the actor's delay phase all travel in the checkpoint.
-    full = tmp_path / "full"
-    assert _start(full, "loss=td3", "total_frames=1600").wait(300) == 0
-    run_dir = tmp_path / "run"
-    proc = _start(run_dir, "loss=td3", "total_frames=1600")
-    _wait_until(proc, lambda: _frames_logged(run_dir) >= 1000)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    _resume(run_dir)
-    assert _comparable(run_dir) == _comparable(full)
