@@ -205,13 +205,18 @@ def make_ddpg_loss(
     target_bounds = None if reward_bounds is None else discounted_bounds(reward_bounds, gamma)
     estimator = TargetTD0Estimator(gamma=gamma, value_network=loss.actor_critic, target_bounds=target_bounds,
                                    target_statistics=target_statistics)
+    _install_estimator(loss, estimator)
+    return loss
+
+
+def _install_estimator(loss, estimator: TargetTD0Estimator) -> None:
+    """Make ``estimator`` the loss's value estimator, reading the loss's own tensordict keys."""
     keys = loss.tensor_keys
     estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
                        terminated=keys.terminated)
     # ``loss.value_estimator = ...`` would be caught by nn.Module (the estimator is a module) and never
     # reach the property; TorchRL's own estimator factories assign the private slot the same way.
     loss._value_estimator = estimator
-    return loss
 
 
 def make_td3_loss(
@@ -272,12 +277,8 @@ def make_td3_loss(
     if reward_bounds is None:
         loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
     else:  # TorchRL's TD(0) with the clamp (TD3Loss computes the next value and hands it to the estimator)
-        estimator = TargetTD0Estimator(gamma=gamma, value_network=None,
-                                       target_bounds=discounted_bounds(reward_bounds, gamma))
-        keys = loss.tensor_keys
-        estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
-                           terminated=keys.terminated)
-        loss._value_estimator = estimator
+        _install_estimator(loss, TargetTD0Estimator(gamma=gamma, value_network=None,
+                                                    target_bounds=discounted_bounds(reward_bounds, gamma)))
     loss.actor_delay = actor_delay
     view_first_copy(loss.qvalue_network_params, value_network)
     return loss
