@@ -12,6 +12,8 @@ import sys
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
+# The pixel settings the pixel benchmarks name (their committed results use these names), as overrides.
+PIXEL_SETTINGS = {"paper_pixels": ["obs=pixels"], "modern_pixels": ["experiment=modern", "obs=pixels"]}
 
 
 def machine() -> dict:

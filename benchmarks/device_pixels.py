@@ -1,7 +1,7 @@
 """GPU check for pixel training: cartpole_swingup from pixels for a fixed wall-clock budget.
 
 Meant for a machine with a CUDA GPU, in one short call (default 4 minutes of training): trains
-`experiment=modern_pixels` with `device=cuda`, stops the run with SIGTERM when the budget is spent (the
+`experiment=modern obs=pixels` (`--preset modern_pixels`) with `device=cuda`, stops the run with SIGTERM when the budget is spent (the
 run writes a checkpoint and exits 143, as any interrupted run does), and reports agent steps/s,
 environment frames/s (times the action repeat) and the evaluation returns reached.
 
@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import write_result
+from _common import PIXEL_SETTINGS, write_result
 from omegaconf import OmegaConf
 
 from ddpg_trl.metrics import read_metrics
@@ -33,7 +33,7 @@ from ddpg_trl.metrics import read_metrics
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=240)
-    parser.add_argument("--preset", default="modern_pixels")
+    parser.add_argument("--preset", default="modern_pixels", choices=list(PIXEL_SETTINGS))
     parser.add_argument("--device", default="cuda")
     parser.add_argument("--eval-every", type=int, default=5000, help="agent steps between evaluations")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of the training run")
@@ -44,7 +44,7 @@ def main() -> None:
         sys.exit("error: --device cuda, but torch sees no CUDA device")
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
-        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={args.preset}",
+        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", *PIXEL_SETTINGS[args.preset],
                "total_frames=1000000", "init_random_frames=1000", f"eval_every={args.eval_every}",
                "eval_episodes=5", "checkpoint_every=1000000", "trainer.log_every=500", "progress=false",
                "logger=none", f"device={args.device}", "buffer.storage.max_size=500000", f"threads={args.threads}",

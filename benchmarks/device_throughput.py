@@ -10,7 +10,7 @@ For each state preset (cartpole_swingup) one learner per variant is built as ``p
 builds it, all with the same weights and batches on the device; each variant's first updates (the
 compilation, the graph's capture) are timed apart, then every variant is timed in alternating rounds. The
 variants' losses must agree with the eager learner's on the first batches before anything is timed: a wrong
-graph is reported, not timed. The pixel part runs the training loop of ``experiment=modern_pixels`` (collect,
+graph is reported, not timed. The pixel part runs the training loop of ``experiment=modern obs=pixels`` (collect,
 store, sample, update) for ``--pixel-seconds`` after a warm-up and reports agent steps/s and simulator frames/s
 (times the action repeat).
 
@@ -31,7 +31,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from _common import write_result  # noqa: E402
+from _common import PIXEL_SETTINGS, write_result  # noqa: E402
 
 # (learner.compile, learner.cudagraphs) of each variant
 VARIANTS = {"eager": (False, False), "compiled": (True, False), "cudagraphs": (False, True),
@@ -121,7 +121,7 @@ def state_updates(preset: str, device: str, updates: int, rounds: int, tmp: Path
 
 def pixel_frames(device: str, seconds: float, tmp: Path) -> dict:
     """Agent steps/s and simulator frames/s of the pixel training loop (collect, store, sample, update)."""
-    trainer, cfg = build(tmp / "pixels", device, "experiment=modern_pixels", "init_random_frames=1000")
+    trainer, cfg = build(tmp / "pixels", device, *PIXEL_SETTINGS["modern_pixels"], "init_random_frames=1000")
     repeat = int(cfg.env.action_repeat)
     batches = iter(trainer.collector)
     while trainer.frames < 1200:  # past the random frames, so every later batch is learnt from

@@ -10,8 +10,9 @@ frames/s are agent steps/s times the action repeat, the unit pixel-based papers 
 Each preset runs once per torch thread count (`threads=N`): 1, the default, suits sweeps whose jobs
 share the cores; 2 shows what a run alone on this 2-core machine gains.
 
-The default budget is 1500 agent steps for paper_pixels and 300 for modern_pixels, whose batch-256 84x84
-updates take seconds each on a CPU: that preset is sized for a GPU.
+`paper_pixels` is `obs=pixels` (the paper's), `modern_pixels` is `experiment=modern obs=pixels` (DrQ-v2's
+conventions). The default budget is 1500 agent steps for paper_pixels and 300 for modern_pixels, whose
+batch-256 84x84 updates take seconds each on a CPU: that setting is sized for a GPU.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import write_result  # noqa: E402
+from _common import PIXEL_SETTINGS, write_result  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from ddpg_trl.metrics import read_metrics  # noqa: E402
@@ -38,7 +39,7 @@ def run(preset: str, frames: int, device: str, threads: int) -> dict:
     warmup = frames // 3
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
-        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", f"experiment={preset}",
+        cmd = [sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", *PIXEL_SETTINGS[preset],
                f"total_frames={frames}", f"init_random_frames={warmup}", f"eval_every={frames}", "eval_episodes=1",
                f"checkpoint_every={frames}", "trainer.log_every=100", "progress=false", "logger=none",
                f"device={device}", "buffer.storage.max_size=100000", f"threads={threads}", f"hydra.run.dir={run_dir}"]
@@ -57,7 +58,7 @@ def run(preset: str, frames: int, device: str, threads: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=None, help="agent steps per run (default per preset)")
-    parser.add_argument("--presets", nargs="+", default=["paper_pixels", "modern_pixels"])
+    parser.add_argument("--presets", nargs="+", default=list(PIXEL_SETTINGS), choices=list(PIXEL_SETTINGS))
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to run")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()

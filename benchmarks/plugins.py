@@ -10,7 +10,7 @@ last checkpoint left it when the command is given again; runs that have reached 
 `--collect` summarises the runs as they stand. Writes `benchmarks/results/plugins.json` (every seed's curve,
 the median curve, the finals, the medians' ratios, and the goal: a TD3 median of 850 on cartpole_swingup at
 100k steps, about what published TD3 reaches on the DeepMind Control Suite from states) and prints it as its
-last line. Prioritized replay's cost in steps/s is `benchmarks/throughput.py`'s.
+last line. Prioritized replay's cost in steps/s is `benchmarks/prioritized_cost.py`'s.
 """
 
 from __future__ import annotations

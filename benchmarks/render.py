@@ -270,7 +270,7 @@ def main() -> None:
         }
 
     # The pixel env against raw MuJoCo on the same renderer in one process (see paired_worker): obs=pixels
-    # at each size, and the agent stacking of experiment=modern_pixels (84x84, cartpole's action repeat 8,
+    # at each size, and the agent stacking of experiment=modern obs=pixels (84x84, cartpole's action repeat 8,
     # and DrQ-v2's 2).
     paired = {f"obs_pixels/{size}x{size}": measure_paired(size, 1.0, args.paired_rounds) for size in args.sizes}
     for repeat in (8, 2):

@@ -47,8 +47,6 @@ VARIANTS = {
     "modern num_envs=4": ["experiment=modern", "collector.num_envs=4", "collector.frames_per_batch=20"],
     "modern num_envs=8": ["experiment=modern", "collector.num_envs=8", "collector.frames_per_batch=40"],
     "modern async": ["experiment=modern", "collector=async"],
-    "modern prioritized": ["experiment=modern", "buffer=prioritized"],  # prioritized replay's cost
-    "td3": ["experiment=td3"],
     "paper async": ["experiment=paper", "collector=async"],
     # two worker processes (pip install -e ".[ray]" for the first)
     "modern distributed (ray)": ["experiment=modern", "collector=distributed"],

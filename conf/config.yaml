@@ -9,8 +9,8 @@ defaults:
   - loss: ddpg
   - collector: default
   - logger: csv
-  - obs: state          # state | pixels | pixels_state
-  - experiment: paper
+  - experiment: paper   # the hyperparameters: paper | modern | modern_ln | modern_plus | td3
+  - obs: state          # the observations: state | pixels | pixels_state (after experiment, which reads it)
   - override hydra/launcher: local   # joblib, jobs sized to the cores (conf/hydra/launcher/local.yaml)
 
 reward_range: [0.0, 1.0]   # every dm_control task's rewards lie in [0, 1]; Gymnasium task files set theirs
@@ -82,6 +82,19 @@ learner:
   init_random_frames: ${init_random_frames}
   compile: false           # torch.compile the loss's forward and backward passes
   cudagraphs: false        # record the whole update as one CUDA graph and replay it (device=cuda only)
+
+# What the collector runs: called with the actor and the exploration module (TorchRL's sequence of the two:
+# the actor writes "action", the exploration module adds its noise to it).
+policy:
+  _target_: tensordict.nn.TensorDictSequential
+  _partial_: true
+
+# With n_steps > 1, appended to the buffer's transforms: the rewards of n steps summed, and ("next", obs)
+# moved n steps ahead, as transitions are stored (ddpg_trl/nstep.py, on TorchRL's MultiStepTransform).
+n_step_returns:
+  _target_: ddpg_trl.nstep.NStepReturns
+  n_steps: ${n_steps}
+  gamma: ${loss.gamma}
 
 # The test episodes (ddpg_trl/evaluation.py).
 evaluator:

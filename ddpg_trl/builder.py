@@ -17,10 +17,12 @@ node               called with
 ``target_update``  ``loss_module=`` (``null``: no target update, for a loss without targets)
 ``optim.actor``    ``params=`` (the actor's parameter groups); ``optim.critic`` likewise
 ``collector``      ``create_env_fn=`` (a :class:`~ddpg_trl.envs.TrainEnvFactory`: in this process it returns the
-                   training env itself, in a worker process it builds a copy), ``policy=`` (actor followed by
-                   the exploration module). Two of the node's keys are the builder's, not passed on:
+                   training env itself, in a worker process it builds a copy), ``policy=`` (what the
+                   ``policy`` node made of the actor and the exploration module). Two of the node's keys are the builder's, not passed on:
                    ``num_envs`` (the training env becomes that many envs stepped as one batch) and
                    ``policy_sync_every`` (read by the ``trainer`` node)
+``policy``         the actor and the exploration module, positionally (default: ``TensorDictSequential``)
+``n_step_returns`` nothing; with ``n_steps > 1`` the transform is appended to the buffer's
 ``learner``        ``actor=``, ``critic=``, ``loss=``, ``target_update=``, ``actor_optimizer=``, ``critic_optimizer=``
 ``evaluator``      ``env=`` (the evaluation env), ``actor=``, ``critic=``, ``metrics=``, ``run_dir=``
 ``logger``         nothing (a complete node, or empty for no logger)
@@ -38,13 +40,11 @@ import numpy as np
 import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
-from tensordict.nn import TensorDictSequential
 
 from ddpg_trl.envs import TrainEnvFactory
 from ddpg_trl.loss import trained_parameters
 from ddpg_trl.metrics import MetricsWriter
 from ddpg_trl.networks import share_encoder
-from ddpg_trl.nstep import NStepReturns
 from ddpg_trl.pixel_env import PIXELS_KEY
 from ddpg_trl.run_state import RunState
 from ddpg_trl.trainer import DDPGTrainer
@@ -126,7 +126,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     # Specs of one env (the training env's carry a batch dimension when it steps several).
     actor, critic = (net.to(cfg.device) for net in build_networks(cfg, eval_env))
     exploration = instantiate(cfg.exploration)(spec=eval_env.action_spec).to(cfg.device)
-    policy = TensorDictSequential(actor, exploration)
+    policy = instantiate(cfg.policy)(actor, exploration)
 
     loss = instantiate(cfg.loss)(actor_network=actor, value_network=critic, action_spec=eval_env.action_spec)
     target_update = instantiate(cfg.target_update)(loss_module=loss) if cfg.target_update else None
@@ -138,7 +138,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
 
     buffer = instantiate(cfg.buffer)
     if cfg.n_steps > 1:  # rewards summed over n steps as they are stored; DDPGLoss discounts by gamma ** n
-        buffer.append_transform(NStepReturns(n_steps=cfg.n_steps, gamma=cfg.loss.gamma))
+        buffer.append_transform(instantiate(cfg.n_step_returns))
     collector = instantiate(_without(cfg.collector, COLLECTOR_KEYS))(create_env_fn=train_env_fn, policy=policy)
 
     logger = instantiate(cfg.logger) if cfg.logger and cfg.logger.get("_target_") else None

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 
 def config_dir() -> Path:
@@ -38,7 +38,7 @@ def available_tasks() -> list[str]:
 
 @dataclass
 class TaskPixels:
-    """Per-task pixel settings that task files give (used by ``experiment=modern_pixels``)."""
+    """Per-task pixel settings that task files give (used by ``experiment=modern obs=pixels``)."""
 
     action_repeat: int = 2  # PlaNet/CURL/DrQ's per-task value where they give one, else DrQ-v2's 2
 
@@ -51,9 +51,6 @@ class TrainConfig:
     reward_range: Optional[list[float]] = None  # [low, high] of the task's every reward; null where unbounded
     # The same per agent step (conf/config.yaml derives it): an action repeated k times sums k rewards.
     step_reward_range: Optional[list[float]] = None
-    preset: str = "paper"  # set by the experiment file: the name reports group runs by
-    ablation: str = "none"  # set by an ablation file (+ablation=NAME)
-    obs: str = "state"  # set by the obs file: state, pixels or pixels_state
     seed: int = 0
     total_frames: int = 1_000_000  # environment steps collected in the whole run
     init_random_frames: int = 5_000  # uniform random actions before the policy acts and learning starts
@@ -78,6 +75,8 @@ class TrainConfig:
     trainer: Any = field(default_factory=dict)
     learner: Any = field(default_factory=dict)
     evaluator: Any = field(default_factory=dict)
+    policy: Any = field(default_factory=dict)
+    n_step_returns: Any = field(default_factory=dict)
     logger: Any = None
     pixels: TaskPixels = field(default_factory=TaskPixels)
     planner: Any = None  # set only by python -m ddpg_trl.baselines.planner (conf/planner/NAME.yaml)
@@ -154,13 +153,14 @@ def validate(cfg) -> None:
     ]
     checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
-    if cfg.obs != "state" and not getattr(_declared(target), "pixel_observations", False):
-        checks.append((False, f"obs={cfg.obs} needs an env that renders pixels; {cfg.task_name}'s env ({target}) "
-                              "declares none (a dm_control task renders them; an env factory of your own "
-                              "declares it with ddpg_trl.pixel_env.pixel_observations)"))
-    if cfg.obs != "state" and cfg.preset in ("modern", "modern_ln", "modern_plus"):
-        checks.append((False, f"experiment={cfg.preset} is a low-dimensional preset; for pixels use "
-                              "experiment=modern_pixels"))
+    pixel_nets = [t for part in ("actor", "critic")
+                  if getattr(_declared(t := str(OmegaConf.select(cfg, f"network.{part}._target_", default=""))),
+                             "reads_pixels", False)]
+    if pixel_nets and not renders_pixels(cfg):
+        checks.append((False, f"the pixel networks ({pixel_nets[0]}, chosen by obs=pixels or network=conv) need an env "
+                              f"that renders pixels; {cfg.task_name}'s env ({target}) declares none (a dm_control "
+                              "task renders them; an env factory of your own declares it with "
+                              "ddpg_trl.pixel_env.pixel_observations)"))
     storage = _declared(str(OmegaConf.select(cfg, "buffer.storage._target_", default="")))
     if cfg.n_steps > 1 and not getattr(storage, "stores_whole_transitions", True):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
@@ -246,6 +246,12 @@ def validate(cfg) -> None:
     for ok, message in checks:
         if not ok:
             raise ConfigError(message)
+
+
+def renders_pixels(cfg: DictConfig) -> bool:
+    """Whether the env factory named in ``env._target_`` declares pixel observations
+    (``ddpg_trl.pixel_env.pixel_observations``): such runs need a working GL backend."""
+    return bool(getattr(_declared(str(OmegaConf.select(cfg, "env._target_", default=""))), "pixel_observations", False))
 
 
 def _declared(target: str):

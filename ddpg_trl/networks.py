@@ -230,10 +230,11 @@ class PixelActorNet(nn.Module):
     """mu(pixels[, features]): conv encoder, then (BN) fully connected layers, pre-tanh action."""
 
     def __init__(self, encoder: PixelEncoder, feature_dim: int, action_dim: int, hidden_sizes: Sequence[int],
-                 batch_norm: bool, final_init: float) -> None:
+                 batch_norm: bool, final_init: float, layer_norm: bool = False) -> None:
         super().__init__()
         self.encoder = encoder
-        self.head = _mlp(encoder.out_features + feature_dim, hidden_sizes, action_dim, batch_norm, final_init)
+        self.head = _mlp(encoder.out_features + feature_dim, hidden_sizes, action_dim, batch_norm, final_init,
+                         layer_norm)
 
     def forward(self, pixels: torch.Tensor, *features: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.encoder(pixels), *features], dim=-1))
@@ -243,11 +244,11 @@ class PixelCriticNet(nn.Module):
     """Q(pixels[, features], a): conv encoder, then :class:`CriticNet`'s layers (the action joining late)."""
 
     def __init__(self, encoder: PixelEncoder, feature_dim: int, action_dim: int, hidden_sizes: Sequence[int],
-                 batch_norm: bool, final_init: float, action_layer: int) -> None:
+                 batch_norm: bool, final_init: float, action_layer: int, layer_norm: bool = False) -> None:
         super().__init__()
         self.encoder = encoder
         self.head = CriticNet(encoder.out_features + feature_dim, action_dim, hidden_sizes, batch_norm,
-                              final_init, action_layer)
+                              final_init, action_layer, layer_norm)
 
     def forward(self, pixels: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
         *features, action = rest
@@ -264,6 +265,21 @@ def _pixel_inputs(observation_spec, pixel_key: str) -> tuple[list[str], int, int
     return keys, pixels.shape[-3], pixels.shape[-1], feature_dim
 
 
+def reads_pixels(factory):
+    """Declare that a network factory's modules read ``"pixels"``: start-up checks then ask the env factory
+    named in ``env._target_`` to declare that it renders them (``ddpg_trl.pixel_env.pixel_observations``).
+
+    Example:
+        >>> @reads_pixels
+        ... def make_my_pixel_actor(*, observation_spec, action_spec, **kwargs): ...
+        >>> make_my_pixel_actor.reads_pixels
+        True
+    """
+    factory.reads_pixels = True
+    return factory
+
+
+@reads_pixels
 def make_pixel_actor(
     *,
     observation_spec: TensorSpec,
@@ -275,6 +291,7 @@ def make_pixel_actor(
     batch_norm: bool = True,
     final_init: float = 3e-4,
     trunk_features: int | None = None,
+    layer_norm: bool = False,
     pixel_key: str = "pixels",
 ) -> TensorDictSequential:
     """Deterministic policy from pixels (and features, when the env keeps ``"observation"``).
@@ -289,6 +306,8 @@ def make_pixel_actor(
         batch_norm: batch normalization in the encoder and the fully connected layers. Paper: on.
         final_init: half-width of the output layer's uniform init. Paper (pixels): ``3e-4``.
         trunk_features: see :class:`PixelEncoder` (``None``: the paper's, no trunk).
+        layer_norm: LayerNorm after every hidden Linear of the fully connected layers (exclusive with
+            ``batch_norm``), as in :func:`make_actor`.
         pixel_key: the pixel entry.
 
     Example:
@@ -300,13 +319,15 @@ def make_pixel_actor(
     """
     keys, in_channels, size, feature_dim = _pixel_inputs(observation_spec, pixel_key)
     encoder = PixelEncoder(in_channels, size, channels, kernel_size, strides, batch_norm, trunk_features)
-    net = PixelActorNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init)
+    net = PixelActorNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
+                        layer_norm)
     return TensorDictSequential(
         TensorDictModule(net, in_keys=keys, out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
     )
 
 
+@reads_pixels
 def make_pixel_critic(
     *,
     observation_spec: TensorSpec,
@@ -319,6 +340,7 @@ def make_pixel_critic(
     final_init: float = 3e-4,
     action_layer: int = 1,
     trunk_features: int | None = None,
+    layer_norm: bool = False,
     pixel_key: str = "pixels",
 ) -> ValueOperator:
     """Action-value critic from pixels (and features): its own encoder, then the action joining at
@@ -335,6 +357,7 @@ def make_pixel_critic(
         final_init: half-width of the output layer's uniform init.
         action_layer: state-only hidden layers before the action joins (paper: 1).
         trunk_features: see :class:`PixelEncoder`.
+        layer_norm: LayerNorm after every hidden Linear of the fully connected layers, as in :class:`CriticNet`.
         pixel_key: the pixel entry.
 
     Example:
@@ -347,7 +370,7 @@ def make_pixel_critic(
     keys, in_channels, size, feature_dim = _pixel_inputs(observation_spec, pixel_key)
     encoder = PixelEncoder(in_channels, size, channels, kernel_size, strides, batch_norm, trunk_features)
     net = PixelCriticNet(encoder, feature_dim, action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
-                         action_layer)
+                         action_layer, layer_norm)
     return ValueOperator(net, in_keys=[*keys, "action"])
 
 
@@ -356,26 +379,38 @@ class SharedEncoder(nn.Module):
     parameters stay out of this module's ``parameters()`` and ``state_dict()`` (the owner trains and saves
     them). With the critic as owner this is the shared-encoder scheme of SAC-AE and DrQ."""
 
-    def __init__(self, encoder: PixelEncoder) -> None:
+    def __init__(self, encoder: nn.Module) -> None:
         super().__init__()
         self._owner = [encoder]  # in a list, so that nn.Module does not register it
-        self.out_features = encoder.out_features
+        if hasattr(encoder, "out_features"):
+            self.out_features = encoder.out_features
 
-    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
-            return self._owner[0](pixels)
+            return self._owner[0](*inputs)
 
 
-def share_encoder(actor: TensorDictSequential, critic: ValueOperator) -> None:
-    """Make ``actor`` (from :func:`make_pixel_actor`) read the encoder of ``critic`` (from
-    :func:`make_pixel_critic`): one encoder, trained by the critic's loss only.
+def _encoder_holder(network: nn.Module, role: str) -> nn.Module:
+    """The first submodule of ``network`` with a child module named ``encoder`` (depth first, ``network``
+    included; a child, not an attribute, since TensorDictModule forwards attribute reads to its module)."""
+    for module in network.modules():
+        if isinstance(dict(module.named_children()).get("encoder"), nn.Module):
+            return module
+    raise TypeError(f"network.shared_encoder needs an `encoder` submodule in the {role}: "
+                    f"{type(network).__name__} has none (the pixel networks, network=conv, have one)")
+
+
+def share_encoder(actor: nn.Module, critic: nn.Module) -> None:
+    """Make ``actor`` read the encoder of ``critic``: one encoder, trained by the critic's loss only.
+
+    Each network is searched for its first submodule with an ``encoder`` attribute (the pixel networks of
+    :func:`make_pixel_actor` and :func:`make_pixel_critic` have one; so may networks of your own); the
+    actor's is replaced by a :class:`SharedEncoder` of the critic's (their features must have the same shape).
 
     Example:
         >>> share_encoder(actor, critic)                                             # doctest: +SKIP
         >>> any(p is q for p in actor.parameters() for q in critic.parameters())     # doctest: +SKIP
         False
     """
-    actor_net, critic_net = actor.module[0].module, critic.module
-    if not (isinstance(actor_net, PixelActorNet) and isinstance(critic_net, PixelCriticNet)):
-        raise TypeError("network.shared_encoder needs the pixel networks (network=conv)")
+    actor_net, critic_net = _encoder_holder(actor, "actor"), _encoder_holder(critic, "critic")
     actor_net.encoder = SharedEncoder(critic_net.encoder)

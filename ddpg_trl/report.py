@@ -66,7 +66,8 @@ class Run:
         path: the run directory.
         name: its path relative to the sweep directory (how the report names it).
         task: ``task_name`` of its config.
-        preset, obs, ablation: what its setting is made of (defaults "paper", "state", "none").
+        preset, obs, ablation: what its setting is made of: its command's ``experiment``, ``obs`` and
+            ``ablation`` choices (from Hydra's record, ``.hydra/hydra.yaml``; defaults "paper", "state", "none").
         components: the algorithm's component groups its command chose, e.g. ``"loss=td3"`` (from Hydra's
             record of the command line, ``.hydra/overrides.yaml``; empty when it chose none or left no record).
         seed: its ``seed``.
@@ -154,8 +155,8 @@ def _load_run(run_dir: Path, name: str) -> Run:
     if not evals:
         raise ReportError("no evaluation in metrics.jsonl yet")
     try:
-        return Run(path=run_dir, name=name, task=str(cfg["task_name"]), preset=str(cfg.get("preset", "paper")),
-                   obs=str(cfg.get("obs", "state")), ablation=str(cfg.get("ablation", NO_ABLATION)),
+        preset, obs, ablation = _setting_choices(run_dir, cfg)
+        return Run(path=run_dir, name=name, task=str(cfg["task_name"]), preset=preset, obs=obs, ablation=ablation,
                    seed=int(cfg.get("seed", 0)), gamma=float((cfg.get("loss") or {}).get("gamma", "nan")),
                    frames=[int(r["frames"]) for r in evals],
                    returns=[float(r["eval/return_mean"]) for r in evals],
@@ -177,6 +178,20 @@ def _read_config(path: Path) -> dict:
     if not isinstance(cfg, dict) or "task_name" not in cfg:
         raise ReportError("config.yaml has no task_name")
     return cfg
+
+
+def _setting_choices(run_dir: Path, cfg: dict) -> tuple[str, str, str]:
+    """The run's ``experiment``, ``obs`` and ``ablation`` choices, as Hydra recorded them in
+    ``.hydra/hydra.yaml``; runs from before that read them from their config's ``preset``, ``obs`` and
+    ``ablation`` keys."""
+    try:
+        hydra_cfg = yaml.safe_load((run_dir / ".hydra" / "hydra.yaml").read_text())
+        choices = hydra_cfg["hydra"]["runtime"]["choices"] or {}
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        choices = {}
+    return (str(choices.get("experiment") or cfg.get("preset", "paper")),
+            str(choices.get("obs") or cfg.get("obs", "state")),
+            str(choices.get("ablation") or cfg.get("ablation", NO_ABLATION)))
 
 
 def _last_calibration(path: Path) -> tuple[list[float], list[float]] | None:

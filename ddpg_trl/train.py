@@ -25,6 +25,7 @@ from ddpg_trl.config import (
     TrainConfig,
     check_task_argument,
     config_dir,
+    renders_pixels,
     validate,
 )
 from ddpg_trl.metrics import truncate_metrics
@@ -55,7 +56,7 @@ def _main(cfg: DictConfig) -> float:
         validate(cfg)
         if cfg.resume != "auto":  # auto with no checkpoint: the run died before its first; start it again
             _refuse_existing_run(run_dir)
-        if cfg.obs != "state" or cfg.trainer.get("video_every"):  # pictures need a working GL backend
+        if renders_pixels(cfg) or cfg.trainer.get("video_every"):  # pictures need a working GL backend
             require_gl_backend()
     except (ConfigError, RenderBackendError) as err:
         _discard_fresh_run_dir(run_dir)
@@ -168,7 +169,9 @@ def upgrade_config(saved: dict) -> dict:
     for key in unset:
         node, leaf = key.split(".")
         saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = CHANGED_DEFAULTS[key]
-    for key in ("learner", "evaluator", "checkpoint_keep"):
+    for key in ("preset", "obs", "ablation"):  # restated Hydra's choices, read from .hydra/hydra.yaml now
+        saved.pop(key, None)
+    for key in ("learner", "evaluator", "checkpoint_keep", "policy", "n_step_returns"):
         saved.setdefault(key, copy.deepcopy(defaults[key]))
     for node in ("learner", "evaluator"):  # keys added to our classes' nodes since (e.g. learner.cudagraphs)
         if saved[node].get("_target_") == defaults[node]["_target_"]:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from tensordict.nn import TensorDictModule, TensorDictModuleBase
+import torch
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
-from torchrl.modules import TanhModule
+from torchrl.modules import TanhModule, ValueOperator
 
+from ddpg_trl.networks import reads_pixels
 from ddpg_trl.pixel_env import pixel_observations
 
 
@@ -80,3 +82,48 @@ make_gray_pixel_env = pixel_observations(_gray_pixel_env)
 def make_undeclared_pixel_env(**kwargs):
     """The same env without the declaration: start-up checks cannot know that it renders pixels."""
     return _gray_pixel_env(**kwargs)
+
+
+class NoiseRecordingPolicy(TensorDictModuleBase):
+    """A policy of one's own (the ``policy`` node): the actor, then the exploration module, keeping the noise
+    it added under ``"noise"`` in every collected transition."""
+
+    def __init__(self, actor, exploration):
+        super().__init__()
+        self.actor, self.exploration = actor, exploration
+        self.in_keys = list(actor.in_keys)
+        self.out_keys = ["action", "noise"]
+
+    def forward(self, td):
+        td = self.actor(td)
+        mean = td.get("action").clone()
+        td = self.exploration(td)
+        td.set("noise", td.get("action") - mean)
+        return td
+
+
+class _TinyPixelNet(nn.Module):
+    """pixels (and an action) -> out: a small conv encoder under ``encoder``, then one Linear."""
+
+    def __init__(self, in_channels: int, out_features: int, action_dim: int = 0):
+        super().__init__()
+        self.encoder = nn.Sequential(nn.Conv2d(in_channels, 4, 3, stride=2), nn.ReLU(), nn.AdaptiveAvgPool2d(1),
+                                     nn.Flatten(-3))
+        self.head = nn.Linear(4 + action_dim, out_features)
+
+    def forward(self, pixels, *action):
+        return self.head(torch.cat([self.encoder(pixels), *action], dim=-1))
+
+
+@reads_pixels
+def make_tiny_pixel_actor(*, observation_spec, action_spec, **unused):
+    """A pixel actor of one's own, with an ``encoder`` that ``network.shared_encoder`` can share."""
+    net = _TinyPixelNet(observation_spec["pixels"].shape[-3], action_spec.shape[-1])
+    return TensorDictSequential(TensorDictModule(net, in_keys=["pixels"], out_keys=["pre"]),
+                                TanhModule(in_keys=["pre"], out_keys=["action"], spec=action_spec))
+
+
+@reads_pixels
+def make_tiny_pixel_critic(*, observation_spec, action_spec, **unused):
+    net = _TinyPixelNet(observation_spec["pixels"].shape[-3], 1, action_spec.shape[-1])
+    return ValueOperator(net, in_keys=["pixels", "action"])

@@ -69,7 +69,6 @@ def test_modern_plus_preset_is_modern_ln_with_bounded_targets_and_decaying_learn
     by_hand = OmegaConf.to_container(compose_config(["+task=cartpole_swingup", "experiment=modern_ln",
                                                      "loss.reward_bounds=[0,1]", "optim.final_lr_scale=0"]),
                                      resolve=True)
-    assert plus.pop("preset") == "modern_plus" and by_hand.pop("preset") == "modern_ln"
     assert plus == by_hand
 
 
@@ -135,6 +134,17 @@ def test_user_components_replace_ours_from_overrides(tmp_path):
     assert trainer.exploration.frames == 20
     metrics = trainer.learner.update(fill(trainer))  # the loss and optimisers work with the user's actor
     assert set(metrics) >= {"loss/critic", "loss/actor"}
+
+
+def test_the_policy_and_n_step_nodes_take_components_of_ones_own(tmp_path):
+    trainer = build(tmp_path, "policy._target_=tests.components.NoiseRecordingPolicy", "init_random_frames=0",
+                    "collector.frames_per_batch=20", "n_steps=3", "n_step_returns._target_=torchrl.envs.MultiStepTransform")
+    batch = next(iter(trainer.collector))  # what the collector ran was the user's policy
+    with torch.no_grad():
+        mean = trainer.learner.actor(batch.select("observation").clone())["action"]
+    assert batch["noise"].abs().sum() > 0
+    assert torch.allclose(batch["action"] - batch["noise"], mean, atol=1e-6)
+    assert type(trainer.buffer.transform[-1]).__name__ == "MultiStepTransform"  # TorchRL's own, not ours
 
 
 def test_missing_task_is_reported():

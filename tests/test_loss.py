@@ -281,7 +281,6 @@ def test_no_target_net_ablation_bootstraps_from_the_online_networks(tmp_path):
                                                            ("no_target_net_no_batch_norm", False, False)])
 def test_ablations_compose_with_the_paper_preset(ablation, batch_norm, targets):
     cfg = compose_config(["+task=cartpole_swingup", f"+ablation={ablation}"])
-    assert cfg.ablation == ablation and cfg.preset == "paper"
     assert cfg.network.batch_norm is batch_norm
     assert cfg.loss.delay_actor is targets and cfg.loss.delay_value is targets
     assert (cfg.target_update is not None) is targets

@@ -10,6 +10,7 @@ import time
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import TensorDictReplayBuffer
 
@@ -23,7 +24,8 @@ from ddpg_trl.metrics import read_metrics
 from ddpg_trl.networks import make_pixel_actor, make_pixel_critic
 from ddpg_trl.pixel_env import make_dmcontrol_pixel_env
 from ddpg_trl.replay_journal import ReplayJournal
-from tests.conftest import REPO, TINY, compose_config, run_module
+from ddpg_trl.config import ConfigError, validate
+from tests.conftest import REPO, TINY, compose_config, fill, run_module
 
 FRAME_BYTES = 64 * 64 * 3
 
@@ -181,7 +183,7 @@ def test_pixel_networks_act_within_bounds_and_use_the_features(rollouts):
 PIXEL_TINY = [*TINY, "env.max_episode_steps=50", "buffer.storage.max_size=1000", "network.hidden_sizes=[32,32]"]
 
 
-@pytest.mark.parametrize("extra", [["obs=pixels_state"], ["experiment=modern_pixels", "network.hidden_sizes=[32,32]",
+@pytest.mark.parametrize("extra", [["obs=pixels_state"], ["experiment=modern_plus", "obs=pixels", "network.hidden_sizes=[32,32]",
                                                           "network.channels=[8,8,8,8]"]])
 def test_a_tiny_pixel_run_trains_evaluates_and_checkpoints(tmp_path, extra):
     run_dir = tmp_path / "run"
@@ -207,9 +209,8 @@ def test_a_pixel_env_from_outside_the_package_passes_the_start_up_checks_and_tra
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["+task=pendulum", "obs=pixels"], "obs=pixels needs an env that renders pixels; pendulum's env"),
-    (["+task=cartpole_swingup", "experiment=modern", "obs=pixels"], "for pixels use experiment=modern_pixels"),
-    (["+task=cartpole_swingup", "experiment=modern_ln", "obs=pixels"], "experiment=modern_ln is a low-dimensional"),
+    (["+task=pendulum", "obs=pixels"], "need an env that renders pixels; pendulum's env"),
+    (["+task=cartpole_swingup", "network=conv"], "need an env that renders pixels; cartpole_swingup's env"),
 ])
 def test_impossible_pixel_settings_are_refused(tmp_path, overrides, message):
     proc = run_module("ddpg_trl.train", *overrides, *TINY, cwd=tmp_path)
@@ -248,16 +249,45 @@ def test_a_sigterm_pixel_run_resumes_to_the_same_metrics(tmp_path):
     assert comparable(run_dir) == comparable(tmp_path / "full")
 
 
-def test_every_pixel_preset_composes(tmp_path):
-    for overrides in (["obs=pixels"], ["obs=pixels_state"], ["experiment=paper_pixels"],
-                      ["experiment=modern_pixels"]):
-        cfg = compose_config(["+task=cheetah_run", *overrides], run_dir=tmp_path)
-        assert cfg.obs in ("pixels", "pixels_state")
-        assert cfg.env._target_.endswith("make_dmcontrol_pixel_env")
-    cfg = compose_config(["+task=cheetah_run", "experiment=modern_pixels"], run_dir=tmp_path)
-    assert cfg.env.action_repeat == 4 and cfg.env.stack_mode == "agent" and cfg.buffer.batch_size == 256
-    cfg = compose_config(["+task=cheetah_run", "obs=pixels"], run_dir=tmp_path)
-    assert cfg.env.action_repeat == 3 and cfg.env.stack_mode == "paper" and cfg.buffer.batch_size == 16
+EXPERIMENTS = ["paper", "modern", "modern_ln", "modern_plus", "td3"]
+
+
+@pytest.mark.parametrize("obs", ["pixels", "pixels_state"])
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_experiment_composes_with_pixel_observations(tmp_path, experiment, obs):
+    """obs picks the observation, experiment the hyperparameters: each pair composes and passes the
+    start-up checks, and the experiment's state values and its pixel values both arrive."""
+    cfg = compose_config(["+task=cheetah_run", f"experiment={experiment}", f"obs={obs}"], run_dir=tmp_path)
+    validate(cfg)
+    state = compose_config(["+task=cheetah_run", f"experiment={experiment}"], run_dir=tmp_path)
+    assert cfg.env._target_.endswith("make_dmcontrol_pixel_env") and cfg.env.state is (obs == "pixels_state")
+    assert cfg.network.actor._target_.endswith("make_pixel_actor") and cfg.trainer.sample_ahead == 1
+    modern = experiment.startswith("modern")
+    # DrQ-v2's conventions for the modern family; the paper's 64x64, repeat 3, batch 16 for the paper's
+    assert (cfg.env.size, cfg.env.action_repeat, cfg.env.stack_mode) == ((84, 4, "agent") if modern else
+                                                                          (64, 3, "paper"))
+    assert list(cfg.network.hidden_sizes) == ([1024, 1024] if modern else list(state.network.hidden_sizes)
+                                              if experiment == "td3" else [200, 200])
+    assert cfg.buffer.batch_size == {"paper": 16, "td3": 100}.get(experiment, 256)
+    assert (cfg.buffer.get("transform") is not None) is modern  # random shifts
+    # what the experiment sets from states and does not change for pixels stays
+    assert cfg.loss._target_ == state.loss._target_ and cfg.exploration._target_ == state.exploration._target_
+    assert cfg.network.layer_norm is (experiment in ("modern_ln", "modern_plus"))
+    bounds = OmegaConf.select(cfg, "loss.reward_bounds")  # per agent step: k repeated rewards of [0, 1]
+    assert bounds == ([0.0, float(cfg.env.action_repeat)] if experiment == "modern_plus" else None)
+    assert cfg.optim.final_lr_scale == state.optim.final_lr_scale
+
+
+def test_layer_norm_reaches_the_pixel_heads():
+    env = make_dmcontrol_pixel_env("cartpole", "swingup", size=32)
+    kwargs = dict(observation_spec=env.observation_spec, action_spec=env.action_spec, channels=(8, 8),
+                  strides=(2, 2), hidden_sizes=(16, 16), batch_norm=False)
+    for make in (make_pixel_actor, make_pixel_critic):
+        norms = [m for m in make(**kwargs, layer_norm=True).modules() if isinstance(m, torch.nn.LayerNorm)]
+        assert [m.normalized_shape for m in norms] == [(16,), (16,)], make.__name__
+        assert not any(isinstance(m, torch.nn.LayerNorm) for m in make(**kwargs).modules())
+    env.close()
+
 
 
 def test_pixel_runs_record_videos_at_the_observation_size(tmp_path):
@@ -289,3 +319,24 @@ def test_a_shared_encoder_is_the_critics_and_only_the_critic_loss_trains_it(tmp_
     assert all(p.grad is None or not p.grad.any() for p in encoder.parameters())
     out["loss_value"].backward()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in encoder.parameters())
+
+
+def test_a_shared_encoder_works_with_pixel_networks_of_ones_own(tmp_path):
+    from tests.conftest import build
+
+    nets = ["network.actor._target_=tests.components.make_tiny_pixel_actor",
+            "network.critic._target_=tests.components.make_tiny_pixel_critic"]
+    trainer = build(tmp_path, "obs=pixels", *nets, "network.shared_encoder=true", "buffer.storage.max_size=100")
+    actor, critic = trainer.learner.actor, trainer.learner.critic
+    assert type(actor.module[0].module.encoder).__name__ == "SharedEncoder"
+    assert not {id(p) for p in critic.module.encoder.parameters()} & {id(p) for p in actor.parameters()}
+    td = trainer.evaluator.env.reset()
+    with torch.no_grad():
+        before = actor(td.clone())["action"]
+        critic.module.encoder[0].weight.mul_(-1)  # the actor reads the critic's encoder
+    assert not torch.equal(actor(td.clone())["action"], before)
+    assert trainer.learner.update(fill(trainer))["loss/critic"] >= 0  # trains
+    # the same networks on a state env: refused at start-up, by their declaration
+    cfg = compose_config(["+task=cartpole_swingup", *nets], run_dir=tmp_path / "state")
+    with pytest.raises(ConfigError, match="need an env that renders pixels"):
+        validate(cfg)

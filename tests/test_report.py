@@ -6,6 +6,7 @@ import statistics
 
 import numpy as np
 import pytest
+import yaml
 
 from ddpg_trl.report import bootstrap_ci, load_runs, summarise, write_report
 from tests.conftest import TINY, run_module
@@ -50,7 +51,8 @@ def _final_scores(sweep_dir, ablation):
     """Each run's last eval/return_mean, read straight from its files."""
     finals = []
     for metrics in sorted(sweep_dir.glob("*/metrics.jsonl")):
-        if f"ablation: {ablation}\n" not in (metrics.parent / "config.yaml").read_text():
+        choices = yaml.safe_load((metrics.parent / ".hydra" / "hydra.yaml").read_text())["hydra"]["runtime"]["choices"]
+        if (choices.get("ablation") or "none") != ablation:
             continue
         rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
         finals.append([r["eval/return_mean"] for r in rows if "eval/return_mean" in r][-1])
@@ -229,3 +231,15 @@ def test_a_component_chosen_on_the_command_line_is_a_setting_of_its_own(sweep, t
     assert sorted(v for k, v in settings.items() if k != "td3_0" and "ablation" not in k) == ["paper / state"] * 2
     rows = {row["setting"]: row["n"] for row in summarise(load_runs(swept))}
     assert rows["paper / state / loss=td3"] == 1 and rows["paper / state"] == 2
+
+
+def test_runs_name_their_setting_by_the_choices_hydra_recorded_or_their_old_keys(sweep, tmp_path):
+    """New runs: the experiment/obs/ablation choices of .hydra/hydra.yaml; runs without that record: the
+    preset/obs/ablation keys their config.yaml held before the choices were read from Hydra."""
+    assert {r.setting for r in load_runs(sweep)} == {"paper / state", "paper / state / no_batch_norm"}
+    old = tmp_path / "old" / "run"
+    old.mkdir(parents=True)
+    shutil.copy(sweep / "pendulum_seed0_0" / "metrics.jsonl", old)
+    config = (sweep / "pendulum_seed0_0" / "config.yaml").read_text()
+    (old / "config.yaml").write_text(config + "preset: modern_pixels\nobs: pixels\n")
+    assert [r.setting for r in load_runs(tmp_path / "old")] == ["modern_pixels / pixels"]

@@ -114,7 +114,7 @@ def test_the_learner_updates_alone_and_its_state_round_trips(tmp_path):
         assert torch.equal(p, q)
 
 
-@pytest.mark.parametrize("overrides", [["experiment=paper"], ["experiment=modern_pixels", "buffer.transform=null"]])
+@pytest.mark.parametrize("overrides", [["experiment=paper"], ["experiment=modern", "obs=pixels", "buffer.transform=null"]])
 def test_a_batchs_minibatches_drawn_in_one_call_are_the_ones_drawn_one_at_a_time(tmp_path, overrides):
     """The loop draws a batch's minibatches together (trainer.sample_ahead): the same transitions, in the same
     order, as one draw per update, from the state buffer and the pixel frame buffer alike, so the learning

@@ -121,7 +121,7 @@ def test_the_critic_module_the_evaluator_reads_is_the_first_twin_as_trained(tmp_
 
 
 @pytest.mark.parametrize("overrides", [["experiment=td3"], ["loss=td3", "experiment=modern"],
-                                       ["loss=td3", "obs=pixels", "experiment=paper_pixels"]],
+                                       ["loss=td3", "obs=pixels"]],
                          ids=["experiment=td3", "modern+td3 (joint update)", "pixels+td3"])
 def test_td3_trains_from_the_command_line(tmp_path, overrides):
     proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", *overrides, *TINY, "logger=none",

@@ -1,6 +1,5 @@
 # @package _global_
 # The paper's Figure 2 ablation: TD targets from the online actor and critic (no target networks).
-ablation: no_target_net
 loss:
   delay_actor: false
   delay_value: false

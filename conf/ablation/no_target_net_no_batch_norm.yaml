@@ -3,4 +3,3 @@
 defaults:
   - no_target_net
   - no_batch_norm
-ablation: no_target_net_no_batch_norm

@@ -4,8 +4,9 @@
 # The action still joins the critic at its second layer: feeding it at the input, as those codebases do
 # (network.critic_action_layer=0), scored lower on cartpole_swingup (benchmarks/README.md).
 defaults:
+  - _self_
+  - optional /experiment/obs@_global_: modern_${obs}   # DrQ-v2's conventions from pixels
   - override /exploration: gaussian
-preset: modern
 network:
   hidden_sizes: [256, 256]
   batch_norm: false

@@ -5,6 +5,5 @@
 defaults:
   - modern
   - _self_
-preset: modern_ln
 network:
   layer_norm: true

@@ -6,7 +6,6 @@
 defaults:
   - modern_ln
   - _self_
-preset: modern_plus
 loss:
   reward_bounds: ${step_reward_range}
 optim:

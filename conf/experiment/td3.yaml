@@ -6,7 +6,6 @@
 defaults:
   - override /loss: td3
   - override /exploration: gaussian
-preset: td3
 init_random_frames: 10_000
 network:
   hidden_sizes: [400, 300]

@@ -5,6 +5,7 @@ channels: [32, 32, 32]
 kernel_size: 3
 strides: [2, 2, 2]
 batch_norm: true
+layer_norm: false         # LayerNorm after every hidden Linear of the heads (needs batch_norm=false)
 final_init: 3.0e-4
 critic_action_layer: 1
 shared_encoder: false     # true: one encoder, the critic's, trained by the critic only (SAC-AE, DrQ)
@@ -19,6 +20,7 @@ actor:
   batch_norm: ${..batch_norm}
   final_init: ${..final_init}
   trunk_features: ${..trunk_features}
+  layer_norm: ${..layer_norm}
 critic:
   _target_: ddpg_trl.networks.make_pixel_critic
   _partial_: true
@@ -29,4 +31,5 @@ critic:
   batch_norm: ${..batch_norm}
   final_init: ${..final_init}
   trunk_features: ${..trunk_features}
+  layer_norm: ${..layer_norm}
   action_layer: ${..critic_action_layer}

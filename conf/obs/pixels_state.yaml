@@ -3,6 +3,5 @@
 # encoder's output before the fully connected layers.
 defaults:
   - pixels
-obs: pixels_state
 env:
   state: true

@@ -1,3 +1,2 @@
 # @package _global_
 # Low-dimensional observations (the default): the task's features as one vector, "observation".
-obs: state

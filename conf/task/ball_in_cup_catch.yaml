@@ -5,7 +5,7 @@ env:
   task: catch
 total_frames: 500_000
 pixels:
-  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)
+  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern obs=pixels)
 task_planner:        # python -m ddpg_trl.baselines.planner: this task's planner and settings (docs/baselines.md)
   default: mppi
   mppi:

@@ -5,7 +5,7 @@ env:
   task: hard
 total_frames: 1_000_000
 pixels:
-  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern_pixels)
+  action_repeat: 4   # PlaNet/CURL/DrQ's value (experiment=modern obs=pixels)
 task_planner:        # python -m ddpg_trl.baselines.planner: this task's planner and settings (docs/baselines.md)
   ilqg:
     horizon: 30
