@@ -319,14 +319,23 @@ def task_hint(problem: str) -> str:
     )
 
 
+# Experiments that earlier releases had, and the command that now means the same.
+RENAMED_EXPERIMENTS = {"paper_pixels": "obs=pixels", "modern_pixels": "experiment=modern obs=pixels"}
+
+
 def check_task_argument(argv: list[str]) -> None:
-    """Fail fast, before Hydra creates a run directory, when ``+task`` is missing or unknown.
+    """Fail fast, before Hydra creates a run directory, when ``+task`` is missing or unknown (or the command
+    names an experiment that is gone, with the command that replaced it).
 
     Args:
         argv: the command-line arguments (without the program name).
     """
     if any(a in ("-h", "--help", "--hydra-help", "--info") or a.startswith("--cfg") for a in argv):
         return
+    for key, _, value in (a.partition("=") for a in argv):
+        for old in (v for v in value.split(",") if key.lstrip("+") == "experiment" and v in RENAMED_EXPERIMENTS):
+            sys.exit(f"error: experiment={old} is gone: the same setting is now {RENAMED_EXPERIMENTS[old]} "
+                     "(obs and experiment compose)")
     values = [a.split("=", 1)[1] for a in argv if a.lstrip("+~").startswith("task=")]
     if not values:
         sys.exit(f"error: {task_hint('no task was given')}")

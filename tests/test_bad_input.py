@@ -94,6 +94,8 @@ CASES = [
     ("total frames below the random frames", "train", ["+task=pendulum", "total_frames=100",
                                                        "init_random_frames=1000"], None,
      ["total_frames (100) is below init_random_frames (1000)"]),
+    ("an experiment that is gone", "train", ["+task=cartpole_swingup", "experiment=modern_pixels"], None,
+     ["experiment=modern_pixels is gone: the same setting is now experiment=modern obs=pixels"]),
     ("n-step returns below one step", "train", ["+task=pendulum", "n_steps=0"], None, ["n_steps must be >= 1"]),
     ("n-step returns with the frame buffer", "train", ["+task=cartpole_swingup", "obs=pixels", "n_steps=3"], None,
      ["n_steps=3 needs a buffer of whole transitions"]),
