@@ -16,6 +16,7 @@ last line. Prioritized replay's cost in steps/s is `benchmarks/prioritized_cost.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -60,12 +61,24 @@ def summary(task: str, variants: list[str], seeds: list[int], frames: int) -> di
             "median_final_return": statistics.median(finals) if finals else None,
             "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
         }
-    medians = {p: v["median_final_return"] for p, v in out["variants"].items()}
-    td3 = medians.get("td3")
+    finals = {p: {s: x["final_return"] for s, x in v["seeds"].items() if x["frames"] >= frames}
+              for p, v in out["variants"].items()}
+    reference = HERE / "results" / "cartpole_swingup.json"  # modern_plus on the same seeds, same budget
+    if task == "cartpole_swingup" and not finals.get("modern_plus") and reference.is_file():
+        committed = json.loads(reference.read_text())
+        if committed.get("frames") == frames:
+            finals["modern_plus"] = dict(zip((f"seed{s}" for s in committed["seeds"]),
+                                             committed["presets"]["modern_plus"]["final_returns"]))
+            out["modern_plus_from"] = "results/cartpole_swingup.json"
+            out["modern_plus_final_returns"] = finals["modern_plus"]
+    # Ratios of medians over the seeds both variants have finished, so that a partial variant compares fairly.
     for name, (a, b) in {"td3_over_modern_plus": ("td3", "modern_plus"),
                          "prioritized_over_uniform": ("td3_prioritized", "td3")}.items():
-        if medians.get(a) is not None and medians.get(b):
-            out[name] = round(medians[a] / medians[b], 3)
+        common = sorted(set(finals.get(a, {})) & set(finals.get(b, {})))
+        if common:
+            out[name] = {"seeds": common, "ratio": round(statistics.median(finals[a][s] for s in common)
+                                                         / statistics.median(finals[b][s] for s in common), 3)}
+    td3 = out["variants"].get("td3", {}).get("median_final_return")
     if task in GOAL and td3 is not None:
         out["goal"] = {"median_final_return_at_least": GOAL[task], "met": td3 >= GOAL[task],
                        "complete": out["variants"]["td3"]["complete"]}
