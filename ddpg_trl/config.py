@@ -153,16 +153,14 @@ def validate(cfg) -> None:
     ]
     checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)
     target = str(OmegaConf.select(cfg, "env._target_", default=""))
-    pixel_nets = [t for part in ("actor", "critic")
-                  if getattr(_declared(t := str(OmegaConf.select(cfg, f"network.{part}._target_", default=""))),
-                             "reads_pixels", False)]
+    pixel_nets = [n for n in ("network.actor", "network.critic") if _declares(cfg, n, "reads_pixels")]
     if pixel_nets and not renders_pixels(cfg):
-        checks.append((False, f"the pixel networks ({pixel_nets[0]}, chosen by obs=pixels or network=conv) need an env "
+        net = OmegaConf.select(cfg, f"{pixel_nets[0]}._target_")
+        checks.append((False, f"the pixel networks ({net}, chosen by obs=pixels or network=conv) need an env "
                               f"that renders pixels; {cfg.task_name}'s env ({target}) declares none (a dm_control "
                               "task renders them; an env factory of your own declares it with "
                               "ddpg_trl.pixel_env.pixel_observations)"))
-    storage = _declared(str(OmegaConf.select(cfg, "buffer.storage._target_", default="")))
-    if cfg.n_steps > 1 and not getattr(storage, "stores_whole_transitions", True):
+    if cfg.n_steps > 1 and not _declares(cfg, "buffer.storage", "stores_whole_transitions", default=True):
         checks.append((False, f"n_steps={cfg.n_steps} needs a buffer of whole transitions; the frame buffer "
                               "rebuilds stacks from single frames (use buffer=memory or n_steps=1)"))
     num_envs = OmegaConf.select(cfg, "collector.num_envs", default=1)
@@ -251,7 +249,14 @@ def validate(cfg) -> None:
 def renders_pixels(cfg: DictConfig) -> bool:
     """Whether the env factory named in ``env._target_`` declares pixel observations
     (``ddpg_trl.pixel_env.pixel_observations``): such runs need a working GL backend."""
-    return bool(getattr(_declared(str(OmegaConf.select(cfg, "env._target_", default=""))), "pixel_observations", False))
+    return _declares(cfg, "env", "pixel_observations")
+
+
+def _declares(cfg: DictConfig, node: str, capability: str, default: bool = False) -> bool:
+    """What the ``_target_`` of the config node ``node`` declares about ``capability`` (``default`` when it
+    declares nothing or cannot be imported)."""
+    target = _declared(str(OmegaConf.select(cfg, f"{node}._target_", default="")))
+    return bool(getattr(target, capability, default))
 
 
 def _declared(target: str):
@@ -332,10 +337,11 @@ def check_task_argument(argv: list[str]) -> None:
     """
     if any(a in ("-h", "--help", "--hydra-help", "--info") or a.startswith("--cfg") for a in argv):
         return
-    for key, _, value in (a.partition("=") for a in argv):
-        for old in (v for v in value.split(",") if key.lstrip("+") == "experiment" and v in RENAMED_EXPERIMENTS):
-            sys.exit(f"error: experiment={old} is gone: the same setting is now {RENAMED_EXPERIMENTS[old]} "
-                     "(obs and experiment compose)")
+    experiments = [v for key, _, value in (a.partition("=") for a in argv) if key.lstrip("+") == "experiment"
+                   for v in value.split(",")]
+    for old in (v for v in experiments if v in RENAMED_EXPERIMENTS):
+        sys.exit(f"error: experiment={old} is gone: the same setting is now {RENAMED_EXPERIMENTS[old]} "
+                 "(obs and experiment compose)")
     values = [a.split("=", 1)[1] for a in argv if a.lstrip("+~").startswith("task=")]
     if not values:
         sys.exit(f"error: {task_hint('no task was given')}")

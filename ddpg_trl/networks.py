@@ -403,7 +403,7 @@ def _encoder_holder(network: nn.Module, role: str) -> nn.Module:
 def share_encoder(actor: nn.Module, critic: nn.Module) -> None:
     """Make ``actor`` read the encoder of ``critic``: one encoder, trained by the critic's loss only.
 
-    Each network is searched for its first submodule with an ``encoder`` attribute (the pixel networks of
+    Each network is searched for its first submodule with a child module named ``encoder`` (the pixel networks of
     :func:`make_pixel_actor` and :func:`make_pixel_critic` have one; so may networks of your own); the
     actor's is replaced by a :class:`SharedEncoder` of the critic's (their features must have the same shape).
 
