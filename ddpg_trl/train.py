@@ -56,7 +56,7 @@ def _main(cfg: DictConfig) -> float:
         validate(cfg)
         if cfg.resume != "auto":  # auto with no checkpoint: the run died before its first; start it again
             _refuse_existing_run(run_dir)
-        if renders_pixels(cfg) or cfg.trainer.get("video_every"):  # pictures need a working GL backend
+        if renders_pixels(cfg) or OmegaConf.select(cfg, "evaluator.video_every", default=0):  # pictures need GL
             require_gl_backend()
     except (ConfigError, RenderBackendError) as err:
         _discard_fresh_run_dir(run_dir)

@@ -182,9 +182,11 @@ def test_every_case_is_in_the_docs_table():
         assert words[0] in table, words[0]
 
 
-def test_pixels_without_a_working_gl_backend_get_one_message_and_no_run_directory(runs, tmp_path):
-    """The table's "pixels with no working GL backend" row: MUJOCO_GL=osmesa on a machine without
-    libOSMesa (skipped where OSMesa is installed, since it then works)."""
+@pytest.mark.parametrize("pictures", [["obs=pixels"], ["evaluator.video_every=1"]], ids=["pixels", "videos"])
+def test_pixels_without_a_working_gl_backend_get_one_message_and_no_run_directory(runs, tmp_path, pictures):
+    """The table's "pixels or videos with no working GL backend" row: MUJOCO_GL=osmesa on a machine without
+    libOSMesa (skipped where OSMesa is installed, since it then works). Videos of a state run need GL
+    as much as pixel observations do."""
     import os
     import subprocess
     import sys
@@ -198,7 +200,7 @@ def test_pixels_without_a_working_gl_backend_get_one_message_and_no_run_director
     before = _snapshot(runs)
     workdir = tmp_path / "work"
     workdir.mkdir()
-    proc = subprocess.run([sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", "obs=pixels", *TINY],
+    proc = subprocess.run([sys.executable, "-m", "ddpg_trl.train", "+task=cartpole_swingup", *pictures, *TINY],
                           cwd=workdir, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0
     assert "MUJOCO_GL=osmesa cannot render here" in proc.stderr and "apt-get install libosmesa6" in proc.stderr
