@@ -7,7 +7,9 @@
 Each run is `python -m ddpg_trl.train +task=TASK OVERRIDES seed=S resume=auto` in
 `benchmarks/runs/plugins/VARIANT/TASK_seedS`, so a run stopped by the end of a session continues where its
 last checkpoint left it when the command is given again; runs that have reached `--frames` are not started.
-`--collect` summarises the runs as they stand. Writes `benchmarks/results/plugins.json` (every seed's curve,
+`--collect` summarises the runs as they stand; a seed whose run directory is missing or behind (a run made on
+another machine) keeps its entry from the committed `results/plugins.json`, and `from_committed_results` lists
+those seeds. Writes `benchmarks/results/plugins.json` (every seed's curve,
 the median curve, the finals, the medians' ratios, and the goal: a TD3 median of 850 on cartpole_swingup at
 100k steps, about what published TD3 reaches on the DeepMind Control Suite from states) and prints it as its
 last line. Prioritized replay's cost in steps/s is `benchmarks/prioritized_cost.py`'s.
@@ -46,10 +48,24 @@ def run(variant: str, task: str, seed: int, frames: int) -> None:
     train_until(run_dir, command(variant, task, seed, frames, run_dir), frames, f"{variant} {task} seed {seed}", REPO)
 
 
-def summary(task: str, variants: list[str], seeds: list[int], frames: int) -> dict:
+def seed_result(variant: str, task: str, seed: int, frames: int, committed: dict) -> tuple[dict | None, bool]:
+    """One seed's summary from its run directory, or from the committed results where those went further
+    (runs made on another machine leave only their JSON); the flag says which."""
+    local = seed_summary(RUNS / variant / f"{task}_seed{seed}", frames)
+    kept = committed.get("tasks", {}).get(task, {}).get("variants", {}).get(variant, {}).get("seeds", {}).get(
+        f"seed{seed}")
+    if kept and kept["frames"] <= frames and (local is None or kept["frames"] > local["frames"]):
+        return kept, True
+    return local, False
+
+
+def summary(task: str, variants: list[str], seeds: list[int], frames: int, committed: dict) -> dict:
     out: dict = {"frames": frames, "seeds": seeds, "variants": {}}
     for variant in variants:
-        per_seed = {f"seed{s}": x for s in seeds if (x := seed_summary(RUNS / variant / f"{task}_seed{s}", frames))}
+        found = {f"seed{s}": seed_result(variant, task, s, frames, committed) for s in seeds}
+        per_seed = {s: x for s, (x, _) in found.items() if x}
+        if kept := [s for s, (x, old) in found.items() if x and old]:
+            out.setdefault("from_committed_results", {})[variant] = kept
         stats = spread(per_seed) if per_seed else {}
         finals = [s["final_return"] for s in per_seed.values()]
         out["variants"][variant] = {
@@ -98,8 +114,11 @@ def main() -> None:
         jobs = [(v, t, s) for t in args.tasks for s in args.seeds for v in args.variants]
         with ThreadPoolExecutor(args.jobs) as pool:
             list(pool.map(lambda j: run(*j, args.frames), jobs))
+    results = HERE / "results" / "plugins.json"
+    committed = json.loads(results.read_text()) if results.is_file() else {}
     write_result("plugins", {"eval_every": EVAL_EVERY, "variants": {v: VARIANTS[v] for v in args.variants},
-                             "tasks": {t: summary(t, args.variants, args.seeds, args.frames) for t in args.tasks}})
+                             "tasks": {t: summary(t, args.variants, args.seeds, args.frames, committed)
+                                       for t in args.tasks}})
 
 
 if __name__ == "__main__":
