@@ -9,10 +9,10 @@ Each run is `python -m ddpg_trl.train +task=TASK OVERRIDES seed=S resume=auto` i
 last checkpoint left it when the command is given again; runs that have reached `--frames` are not started.
 `--collect` summarises the runs as they stand; a seed whose run directory is missing or behind (a run made on
 another machine) keeps its entry from the committed `results/plugins.json`, and `from_committed_results` lists
-those seeds. Writes `benchmarks/results/plugins.json` (every seed's curve,
-the median curve, the finals, the medians' ratios, and the goal: a TD3 median of 850 on cartpole_swingup at
-100k steps, about what published TD3 reaches on the DeepMind Control Suite from states) and prints it as its
-last line. Prioritized replay's cost in steps/s is `benchmarks/prioritized_cost.py`'s.
+those seeds. Writes `benchmarks/results/plugins.json` (every seed's curve, the median curve, the finals, the
+medians' ratios, and the goal: a TD3 median of 850 on cartpole_swingup at 100k steps, about what published TD3
+reaches on the DeepMind Control Suite from states, read for TD3 with prioritized replay too) and prints it as
+its last line. Prioritized replay's cost in steps/s is `benchmarks/prioritized_cost.py`'s.
 """
 
 from __future__ import annotations
@@ -98,6 +98,10 @@ def summary(task: str, variants: list[str], seeds: list[int], frames: int, commi
     if task in GOAL and td3 is not None:
         out["goal"] = {"median_final_return_at_least": GOAL[task], "met": td3 >= GOAL[task],
                        "complete": out["variants"]["td3"]["complete"]}
+        # TD3 with prioritized replay is reported beside plain TD3, which the goal is about.
+        if (prioritized := out["variants"].get("td3_prioritized", {})).get("median_final_return") is not None:
+            out["goal"]["td3_prioritized"] = {"met": prioritized["median_final_return"] >= GOAL[task],
+                                              "complete": prioritized["complete"]}
     return out
 
 
