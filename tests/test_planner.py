@@ -384,3 +384,29 @@ def test_all_tasks_are_measured_into_one_file(tmp_path):
     assert sorted(again["tasks"]) == sorted(COSTS)
     assert again["tasks"]["reacher_easy"]["settings"]["horizon"] == 3
     assert again["tasks"]["cartpole_swingup"] == document["tasks"]["cartpole_swingup"]
+
+
+def test_side_by_side_measurements_keep_each_others_tasks(tmp_path):
+    """Two `--all --tasks=` measurements into one file (one per core) both land: neither overwrites the
+    task the other wrote while it was planning."""
+    import json
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from tests.conftest import run_module
+
+    out = tmp_path / "planner.json"
+    slow = ("--tasks=cartpole_swingup", "env.max_episode_steps=200", "planner.horizon=10")
+    quick = ("--tasks=reacher_easy", "env.max_episode_steps=2", "planner.horizon=3")
+    with ThreadPoolExecutor(2) as pool:
+        # The slow one starts first and writes last, after the quick one has written its task.
+        first = pool.submit(run_module, "ddpg_trl.baselines.planner", "--all", "episodes=1", *slow,
+                            f"--out={out}", cwd=tmp_path)
+        time.sleep(1.0)
+        second = pool.submit(run_module, "ddpg_trl.baselines.planner", "--all", "episodes=1", *quick,
+                             f"--out={out}", cwd=tmp_path)
+        procs = [first.result(), second.result()]
+    assert all(p.returncode == 0 for p in procs), [p.stderr[-2000:] for p in procs]
+    document = json.loads(out.read_text())
+    assert sorted(document["tasks"]) == ["cartpole_swingup", "reacher_easy"]
+    assert document["tasks"]["cartpole_swingup"]["settings"]["horizon"] == 10

@@ -8,3 +8,6 @@ pixels:
   action_repeat: 2   # PlaNet/CURL/DrQ's value (experiment=modern obs=pixels)
 task_planner:        # python -m ddpg_trl.baselines.planner: this task's planner and settings (docs/baselines.md)
   default: mppi
+  mppi:
+    horizon: 40      # 1 s: 10 simulator steps per control step make each planned step costly
+    samples: 64      # with horizon 40, ~4 min per episode on one core (256 x 80: over an hour)

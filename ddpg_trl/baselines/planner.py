@@ -312,18 +312,21 @@ def measure_all(overrides: list[str], episodes: int, command: str, out: Path = D
     """Measure every task that has a cost (or ``tasks``), each with its own planner, into the document ``out``.
 
     The document is written after each task, so a stopped measurement keeps the tasks it finished; the
-    entries of tasks not measured this time stay as they were. Each entry records its own command, date
-    and software versions.
+    entries of tasks not measured this time stay as they were. It is read again before each write, so
+    measurements of different tasks can run side by side into one document. Each entry records its own
+    command, date and software versions.
 
     Returns:
         ``{"tasks": {task: {...}}}``, each task's entry as :func:`measure_planner` gives it plus its
         ``command``, ``date`` and ``versions``.
     """
     require_costs(tasks or [])  # before any task is measured
-    document = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
-    entries = {t: e for t, e in document.get("tasks", {}).items() if t in COSTS}
+    document: dict = {"tasks": {}}
     for task in tasks or sorted(COSTS):
         entry = measure_planner([f"+task={task}", *overrides], False, episodes)
+        # Read again now: another measurement may have written its tasks since this one started.
+        written = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
+        entries = {t: e for t, e in written.get("tasks", {}).items() if t in COSTS}
         entries[task] = {**entry, "command": command, "date": datetime.date.today().isoformat(),
                          "versions": software_versions()}
         print(_report(entry), flush=True)
