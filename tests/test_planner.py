@@ -410,3 +410,17 @@ def test_side_by_side_measurements_keep_each_others_tasks(tmp_path):
     document = json.loads(out.read_text())
     assert sorted(document["tasks"]) == ["cartpole_swingup", "reacher_easy"]
     assert document["tasks"]["cartpole_swingup"]["settings"]["horizon"] == 10
+
+
+def test_an_unreadable_results_file_is_refused_before_planning_and_kept(tmp_path):
+    from tests.conftest import run_module
+
+    out = tmp_path / "planner.json"
+    out.write_text("{half a file")
+    proc = run_module("ddpg_trl.baselines.planner", "--all", "--tasks=reacher_easy", "episodes=1",
+                      "env.max_episode_steps=2", "planner.horizon=3", f"--out={out}", cwd=tmp_path)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: --out={out} is not a planner results file"), proc.stderr
+    assert "reacher_easy: ilqg return" not in proc.stdout  # refused before the task was planned
+    assert out.read_text() == "{half a file"

@@ -10,4 +10,4 @@ task_planner:        # python -m ddpg_trl.baselines.planner: this task's planner
   default: mppi
   mppi:
     horizon: 40      # 1 s: 10 simulator steps per control step make each planned step costly
-    samples: 64      # with horizon 40, ~4 min per episode on one core (256 x 80: over an hour)
+    samples: 64      # with horizon 40, ~3.5 min per episode on one core (256 x 80: over an hour)

@@ -321,18 +321,25 @@ def measure_all(overrides: list[str], episodes: int, command: str, out: Path = D
         ``command``, ``date`` and ``versions``.
     """
     require_costs(tasks or [])  # before any task is measured
-    document: dict = {"tasks": {}}
+    document = {"tasks": _written_entries(out)}  # an unreadable file fails here, before hours of planning
     for task in tasks or sorted(COSTS):
         entry = measure_planner([f"+task={task}", *overrides], False, episodes)
-        # Read again now: another measurement may have written its tasks since this one started.
-        written = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
-        entries = {t: e for t, e in written.get("tasks", {}).items() if t in COSTS}
+        entries = _written_entries(out)  # again: a measurement beside this one may have written since
         entries[task] = {**entry, "command": command, "date": datetime.date.today().isoformat(),
                          "versions": software_versions()}
         print(_report(entry), flush=True)
         document = {"tasks": dict(sorted(entries.items()))}
         out.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     return document
+
+
+def _written_entries(out: Path) -> dict:
+    """The task entries ``out`` holds now (none if it does not exist), tasks without a cost left out."""
+    try:
+        document = json.loads(out.read_text(encoding="utf-8")) if out.is_file() else {}
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--out={out} is not a planner results file (not JSON); it is left as it is") from err
+    return {t: e for t, e in document.get("tasks", {}).items() if t in COSTS}
 
 
 def _report(result: dict) -> str:
