@@ -5,7 +5,9 @@ runs keep a checkpoint, so a stopped benchmark continues where it stopped when r
 `--frames` trains the same runs further. `preset_joint` is the preset with `learner.update_order=joint`. Runs go
 in parallel, one torch thread each, to `benchmarks/runs/paper_preset/{preset,preset_joint,reference}/TASK_seedS`. Results accumulate per task in
 `benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
-largest train-mode mean Q, the random policy's return, and the goals of each task.
+largest train-mode mean Q, the random policy's return, and the goals of each task. A seed whose run directory is
+missing or behind (a run made on another machine) keeps its entry from the committed results, and
+`from_committed_results` lists those seeds.
 
     python benchmarks/paper_preset.py --tasks cartpole_swingup --seeds 0 1 2 3 4 --frames 300000 [--jobs 2]
     python benchmarks/paper_preset.py --tasks cheetah_run --frames 100000 --impls preset   # one side only
@@ -71,6 +73,15 @@ def seed_summary(run_dir: Path, frames: int) -> dict | None:
     }
 
 
+def seed_result(run_dir: Path, kept: dict | None, frames: int) -> tuple[dict | None, bool]:
+    """One seed's summary from its run directory, or ``kept`` (its committed summary) where that went further:
+    runs made on another machine leave only their JSON. The flag says which of the two it is."""
+    local = seed_summary(run_dir, frames)
+    if kept and kept["frames"] <= frames and (local is None or kept["frames"] > local["frames"]):
+        return kept, True
+    return local, False
+
+
 def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
     """(median, min, max) over seeds of the eval return at every frame all seeds have reached."""
     curves = [dict(map(tuple, s["curve"])) for s in seeds.values()]
@@ -79,12 +90,18 @@ def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
             for f in common}
 
 
-def task_summary(task: str, seeds: list[int], frames: int, impls: list[str]) -> dict:
+def task_summary(task: str, seeds: list[int], frames: int, impls: list[str], committed: dict) -> dict:
+    """``committed``: the task's entry in the committed results, whose seeds stand in for missing run directories."""
     random_return = json.loads((REPO / "ddpg_trl" / "baselines" / "random_returns.json").read_text())["tasks"][task][
         "return_mean"]
     out: dict = {"frames": frames, "seeds": seeds, "random_return": round(random_return, 1), "impls": {}}
     for impl in impls:
-        per_seed = {f"seed{s}": x for s in seeds if (x := seed_summary(RUNS / impl / f"{task}_seed{s}", frames))}
+        kept = committed.get("impls", {}).get(impl, {}).get("seeds", {})
+        found = {f"seed{s}": seed_result(RUNS / impl / f"{task}_seed{s}", kept.get(f"seed{s}"), frames)
+                 for s in seeds}
+        per_seed = {s: x for s, (x, _) in found.items() if x}
+        if old := [s for s, (x, from_json) in found.items() if x and from_json]:
+            out.setdefault("from_committed_results", {})[impl] = old
         stats = spread(per_seed)
         finals = [s["final_return"] for s in per_seed.values()]
         out["impls"][impl] = {
@@ -149,7 +166,7 @@ def main() -> None:
     for task in args.tasks:
         # Implementations not run this time keep their entries (and their own budget) from earlier runs.
         kept = {k: v for k, v in tasks.get(task, {}).get("impls", {}).items() if k not in args.impls}
-        summary = task_summary(task, args.seeds, args.frames, args.impls)
+        summary = task_summary(task, args.seeds, args.frames, args.impls, tasks.get(task, {}))
         if kept:
             summary["impls"] = {**kept, **summary["impls"]}
             summary["kept_from_earlier"] = sorted(kept)

@@ -27,7 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _common import train_until, write_result  # noqa: E402
-from paper_preset import seed_summary, spread  # noqa: E402
+from paper_preset import seed_result as newer_seed_result, spread  # noqa: E402
 
 REPO = HERE.parent
 RUNS = HERE / "runs" / "plugins"
@@ -49,14 +49,10 @@ def run(variant: str, task: str, seed: int, frames: int) -> None:
 
 
 def seed_result(variant: str, task: str, seed: int, frames: int, committed: dict) -> tuple[dict | None, bool]:
-    """One seed's summary from its run directory, or from the committed results where those went further
-    (runs made on another machine leave only their JSON); the flag says which."""
-    local = seed_summary(RUNS / variant / f"{task}_seed{seed}", frames)
+    """One seed's summary from its run directory or from the committed results (``paper_preset.seed_result``)."""
     kept = committed.get("tasks", {}).get(task, {}).get("variants", {}).get(variant, {}).get("seeds", {}).get(
         f"seed{seed}")
-    if kept and kept["frames"] <= frames and (local is None or kept["frames"] > local["frames"]):
-        return kept, True
-    return local, False
+    return newer_seed_result(RUNS / variant / f"{task}_seed{seed}", kept, frames)
 
 
 def summary(task: str, variants: list[str], seeds: list[int], frames: int, committed: dict) -> dict:

@@ -5,6 +5,7 @@ networks, targets, batch-norm statistics and losses."""
 from __future__ import annotations
 
 import copy
+import json
 import importlib.util
 
 import pytest
@@ -87,3 +88,22 @@ def test_preset_update_equals_the_reference_update(agents):
     # The weights did move: the comparison is not between two untouched copies.
     moved = agent.critic.joint[0].weight - pairs["target critic"][0].module.joint_layers[0].weight
     assert moved.abs().max() > 1e-5
+
+
+def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(tmp_path):
+    """A seed run on another machine leaves only its committed summary; ``paper_preset.py`` (and
+    ``plugins.py``) keep it in the results unless this machine's run of that seed has got further."""
+    seed_result = _load("paper_preset").seed_result
+    committed = {"frames": 300_000, "final_return": 551.8, "curve": [[300_000, 551.8]]}
+    run = tmp_path / "run"
+    assert seed_result(run, committed, 300_000) == (committed, True)  # no run directory here
+
+    run.mkdir()
+    rows = [{"frames": 100_000, "train/q_mean": 12.0},
+            {"frames": 100_000, "eval/return_mean": 241.0, "eval/q_mean": 11.0, "eval/observed_return_mean": 13.0}]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert seed_result(run, committed, 300_000) == (committed, True)  # the local run is behind
+    local, from_committed = seed_result(run, {**committed, "frames": 50_000}, 300_000)
+    assert not from_committed and local["final_return"] == 241.0 and local["max_train_q"] == 12.0
+    # A committed summary past the frames asked for is not cut to them: the local run is summarised.
+    assert seed_result(run, committed, 100_000)[0]["final_return"] == 241.0
