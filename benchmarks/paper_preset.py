@@ -82,6 +82,13 @@ def seed_result(run_dir: Path, kept: dict | None, frames: int) -> tuple[dict | N
     return local, False
 
 
+def seed_summaries(runs: Path, task: str, seeds: list[int], frames: int, committed: dict) -> tuple[dict, list[str]]:
+    """Each seed's summary (:func:`seed_result`) from ``runs/TASK_seedS`` or ``committed`` (the committed
+    summaries by seed name), and the names of the seeds that came from ``committed``."""
+    found = {f"seed{s}": seed_result(runs / f"{task}_seed{s}", committed.get(f"seed{s}"), frames) for s in seeds}
+    return {s: x for s, (x, _) in found.items() if x}, [s for s, (x, old) in found.items() if x and old]
+
+
 def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
     """(median, min, max) over seeds of the eval return at every frame all seeds have reached."""
     curves = [dict(map(tuple, s["curve"])) for s in seeds.values()]
@@ -96,11 +103,9 @@ def task_summary(task: str, seeds: list[int], frames: int, impls: list[str], com
         "return_mean"]
     out: dict = {"frames": frames, "seeds": seeds, "random_return": round(random_return, 1), "impls": {}}
     for impl in impls:
-        kept = committed.get("impls", {}).get(impl, {}).get("seeds", {})
-        found = {f"seed{s}": seed_result(RUNS / impl / f"{task}_seed{s}", kept.get(f"seed{s}"), frames)
-                 for s in seeds}
-        per_seed = {s: x for s, (x, _) in found.items() if x}
-        if old := [s for s, (x, from_json) in found.items() if x and from_json]:
+        per_seed, old = seed_summaries(RUNS / impl, task, seeds, frames,
+                                       committed.get("impls", {}).get(impl, {}).get("seeds", {}))
+        if old:
             out.setdefault("from_committed_results", {})[impl] = old
         stats = spread(per_seed)
         finals = [s["final_return"] for s in per_seed.values()]

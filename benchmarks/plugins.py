@@ -27,7 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _common import train_until, write_result  # noqa: E402
-from paper_preset import seed_result as newer_seed_result, spread  # noqa: E402
+from paper_preset import seed_summaries, spread  # noqa: E402
 
 REPO = HERE.parent
 RUNS = HERE / "runs" / "plugins"
@@ -48,19 +48,12 @@ def run(variant: str, task: str, seed: int, frames: int) -> None:
     train_until(run_dir, command(variant, task, seed, frames, run_dir), frames, f"{variant} {task} seed {seed}", REPO)
 
 
-def seed_result(variant: str, task: str, seed: int, frames: int, committed: dict) -> tuple[dict | None, bool]:
-    """One seed's summary from its run directory or from the committed results (``paper_preset.seed_result``)."""
-    kept = committed.get("tasks", {}).get(task, {}).get("variants", {}).get(variant, {}).get("seeds", {}).get(
-        f"seed{seed}")
-    return newer_seed_result(RUNS / variant / f"{task}_seed{seed}", kept, frames)
-
-
 def summary(task: str, variants: list[str], seeds: list[int], frames: int, committed: dict) -> dict:
     out: dict = {"frames": frames, "seeds": seeds, "variants": {}}
     for variant in variants:
-        found = {f"seed{s}": seed_result(variant, task, s, frames, committed) for s in seeds}
-        per_seed = {s: x for s, (x, _) in found.items() if x}
-        if kept := [s for s, (x, old) in found.items() if x and old]:
+        committed_seeds = committed.get("tasks", {}).get(task, {}).get("variants", {}).get(variant, {}).get("seeds", {})
+        per_seed, kept = seed_summaries(RUNS / variant, task, seeds, frames, committed_seeds)
+        if kept:
             out.setdefault("from_committed_results", {})[variant] = kept
         stats = spread(per_seed) if per_seed else {}
         finals = [s["final_return"] for s in per_seed.values()]

@@ -5,8 +5,8 @@ networks, targets, batch-norm statistics and losses."""
 from __future__ import annotations
 
 import copy
-import json
 import importlib.util
+import json
 
 import pytest
 import torch
