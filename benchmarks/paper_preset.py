@@ -39,7 +39,9 @@ REFERENCE_FLAGS = ["--target-mode", "train", "--wd-form", "decoupled", "--ou-dt"
 # critic's step: the order of the preset's runs before the sequential update became its default).
 PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"],
                     # batch norm on the actor's output layer too (network.actor_output_norm)
-                    "preset_output_norm": ["network.actor_output_norm=true"]}
+                    "preset_output_norm": ["network.actor_output_norm=true"],
+                    # one frame, then one update, as the reference and the paper's Algorithm 1 alternate them
+                    "preset_fpb1": ["collector.frames_per_batch=1"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 
@@ -97,6 +99,21 @@ def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
             for f in common}
 
 
+def curve_summary(per_seed: dict[str, dict], seeds: list[int], frames: int) -> dict:
+    """The seeds' summaries with their median, min and max curves over seeds, the median final return, and
+    whether every seed asked for has reached ``frames``."""
+    stats = spread(per_seed)
+    finals = [s["final_return"] for s in per_seed.values()]
+    return {
+        "seeds": per_seed,
+        "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
+        "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
+        "max_curve": [[f, hi] for f, (_, _, hi) in stats.items()],
+        "median_final_return": statistics.median(finals) if finals else None,
+        "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
+    }
+
+
 def task_summary(task: str, seeds: list[int], frames: int, impls: list[str], committed: dict) -> dict:
     """``committed``: the task's entry in the committed results, whose seeds stand in for missing run directories."""
     random_return = json.loads((REPO / "ddpg_trl" / "baselines" / "random_returns.json").read_text())["tasks"][task][
@@ -107,17 +124,8 @@ def task_summary(task: str, seeds: list[int], frames: int, impls: list[str], com
                                        committed.get("impls", {}).get(impl, {}).get("seeds", {}))
         if old:
             out.setdefault("from_committed_results", {})[impl] = old
-        stats = spread(per_seed)
-        finals = [s["final_return"] for s in per_seed.values()]
-        out["impls"][impl] = {
-            "seeds": per_seed,
-            "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
-            "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
-            "max_curve": [[f, hi] for f, (_, _, hi) in stats.items()],
-            "median_final_return": statistics.median(finals) if finals else None,
-            "max_train_q": max((s["max_train_q"] for s in per_seed.values()), default=None),
-            "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
-        }
+        out["impls"][impl] = {**curve_summary(per_seed, seeds, frames),
+                              "max_train_q": max((s["max_train_q"] for s in per_seed.values()), default=None)}
     out["goals"] = goals(task, out)
     return out
 

@@ -27,7 +27,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _common import train_until, write_result  # noqa: E402
-from paper_preset import seed_summaries, spread  # noqa: E402
+from paper_preset import curve_summary, seed_summaries  # noqa: E402
 
 REPO = HERE.parent
 RUNS = HERE / "runs" / "plugins"
@@ -55,17 +55,8 @@ def summary(task: str, variants: list[str], seeds: list[int], frames: int, commi
         per_seed, kept = seed_summaries(RUNS / variant, task, seeds, frames, committed_seeds)
         if kept:
             out.setdefault("from_committed_results", {})[variant] = kept
-        stats = spread(per_seed) if per_seed else {}
-        finals = [s["final_return"] for s in per_seed.values()]
-        out["variants"][variant] = {
-            "seeds": per_seed,
-            "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
-            "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
-            "max_curve": [[f, hi] for f, (_, _, hi) in stats.items()],
-            "final_returns": finals,
-            "median_final_return": statistics.median(finals) if finals else None,
-            "complete": len(per_seed) == len(seeds) and all(s["frames"] >= frames for s in per_seed.values()),
-        }
+        out["variants"][variant] = {**curve_summary(per_seed, seeds, frames),
+                                    "final_returns": [s["final_return"] for s in per_seed.values()]}
     finals = {p: {s: x["final_return"] for s, x in v["seeds"].items() if x["frames"] >= frames}
               for p, v in out["variants"].items()}
     reference = HERE / "results" / "cartpole_swingup.json"  # modern_plus on the same seeds, same budget
