@@ -2,10 +2,12 @@
 
 Preset runs are `python -m ddpg_trl.train +task=TASK seed=S resume=auto` in fixed run directories and reference
 runs keep a checkpoint, so a stopped benchmark continues where it stopped when run again, and a larger
-`--frames` trains the same runs further. `preset_joint` is the preset with `learner.update_order=joint`. Runs go
-in parallel, one torch thread each, to `benchmarks/runs/paper_preset/{preset,preset_joint,reference}/TASK_seedS`. Results accumulate per task in
+`--frames` trains the same runs further. The preset's variants are in `PRESET_OVERRIDES` (e.g. `preset_fpb1`:
+one frame per collector batch). Runs go in parallel, one torch thread each, to
+`benchmarks/runs/paper_preset/IMPL/TASK_seedS`. Results accumulate per task in
 `benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
-largest train-mode mean Q, the random policy's return, and the goals of each task. A seed whose run directory is
+largest train-mode mean Q, the random policy's return, the goals of each task, and `curve_means` (each run's
+mean eval return over 10k-150k, -200k and -300k, with exact Mann-Whitney p between implementations). A seed whose run directory is
 missing or behind (a run made on another machine) keeps its entry from the committed results, and
 `from_committed_results` lists those seeds.
 
@@ -17,6 +19,7 @@ missing or behind (a run made on another machine) keeps its entry from the commi
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import sys
@@ -148,6 +151,35 @@ def goals(task: str, summary: dict) -> dict:
     return result
 
 
+def mann_whitney_p(a: list[float], b: list[float]) -> float:
+    """Exact two-sided Mann-Whitney p of samples ``a`` and ``b`` (ties count half), over every split of the pool."""
+    def u(x, y):
+        return sum((xi > yi) + 0.5 * (xi == yi) for xi in x for yi in y)
+
+    pool, centre = a + b, len(a) * len(b) / 2
+    seen = abs(u(a, b) - centre)
+    splits = [u([pool[i] for i in idx], [pool[i] for i in range(len(pool)) if i not in idx])
+              for idx in itertools.combinations(range(len(pool)), len(a))]
+    return sum(abs(x - centre) >= seen - 1e-9 for x in splits) / len(splits)
+
+
+def curve_means(summary: dict, ends=(150_000, 200_000, 300_000)) -> dict:
+    """Each run's mean eval return over 10k-END, their median per implementation, and the exact Mann-Whitney p
+    of every pair of implementations whose seeds all reached END (whole curves compare where finals are noisy)."""
+    out = {}
+    for end in ends:
+        means = {impl: [statistics.mean(r for f, r in s["curve"] if EVAL_EVERY <= f <= end)
+                        for s in data["seeds"].values()]
+                 for impl, data in summary["impls"].items()
+                 if data["seeds"] and all(s["frames"] >= end for s in data["seeds"].values())}
+        if len(means) < 2:
+            continue
+        out[f"10k-{end // 1000}k"] = {
+            "medians": {impl: round(statistics.median(m), 1) for impl, m in means.items()},
+            "p": {f"{a}/{b}": round(mann_whitney_p(means[a], means[b]), 3) for a, b in itertools.combinations(means, 2)}}
+    return out
+
+
 def agreement(a: dict, b: dict) -> dict:
     """Whether each median curve lies within the other's seed-to-seed spread, frame by frame."""
     lo_a, hi_a = dict(map(tuple, a["min_curve"])), dict(map(tuple, a["max_curve"]))
@@ -184,6 +216,7 @@ def main() -> None:
             summary["impls"] = {**kept, **summary["impls"]}
             summary["kept_from_earlier"] = sorted(kept)
             summary["goals"] = goals(task, summary)
+        summary["curve_means"] = curve_means(summary)
         tasks[task] = summary
     write_result("paper_preset", {"reference_flags": REFERENCE_FLAGS, "tasks": tasks})
 

@@ -107,3 +107,22 @@ def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(
     assert not from_committed and local["final_return"] == 241.0 and local["max_train_q"] == 12.0
     # A committed summary past the frames asked for is not cut to them: the local run is summarised.
     assert seed_result(run, committed, 100_000)[0]["final_return"] == 241.0
+
+
+def test_the_benchmark_compares_whole_curves_with_an_exact_rank_test():
+    """``paper_preset.py``'s p-values: fully separated samples of 3 and 3 give 2 of the 20 splits (p = 0.1),
+    identical ones 1.0; and only implementations whose seeds all reached a range are compared over it."""
+    pp = _load("paper_preset")
+    assert pp.mann_whitney_p([1, 2, 3], [4, 5, 6]) == pytest.approx(0.1)
+    assert pp.mann_whitney_p([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
+
+    def impl(curves):
+        return {"seeds": {f"seed{i}": {"curve": c, "frames": c[-1][0]} for i, c in enumerate(curves)}}
+
+    long_a = impl([[[10_000, 1.0], [150_000, 3.0]], [[10_000, 2.0], [150_000, 4.0]]])
+    long_b = impl([[[10_000, 5.0], [150_000, 9.0]], [[10_000, 6.0], [150_000, 8.0]]])
+    short = impl([[[10_000, 0.0]], [[10_000, 0.0]]])
+    out = pp.curve_means({"impls": {"a": long_a, "b": long_b, "short": short}})
+    assert list(out) == ["10k-150k"]
+    assert out["10k-150k"]["medians"] == {"a": 2.5, "b": 7.0}
+    assert out["10k-150k"]["p"] == {"a/b": pytest.approx(1 / 3, abs=1e-3)}
