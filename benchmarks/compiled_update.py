@@ -1,10 +1,18 @@
-"""The learner's update, eager against ``learner.compile=true``: milliseconds per update, one run, as ratios.
+"""Eager against compiled (``compile=true``), one process, as ratios: the learner's update alone, and whole
+learning-phase frames of the training loop.
 
-Both learners are built from the same config (cartpole_swingup from states) and share weights and batches.
-Each preset is timed in alternating rounds of eager and compiled updates after the compilation's warm-up.
-The compiled learner's losses must agree with the eager one's before anything is timed.
+- **Update**: both learners are built from the same config (cartpole_swingup from states) and share weights
+  and batches. Each preset is timed in alternating rounds of eager and compiled updates after the
+  compilation's warm-up. The compiled learner's losses must agree with the eager one's before anything is
+  timed.
+- **Loop** (``--blocks N``): two trainers, ``compile=false`` and ``compile=true``, each run the loop's own work
+  per collected batch (collect with the policy, store, sample, update) in alternating blocks of 100 frames
+  after the random warm-up and the compilation; the figure is the median over blocks of the compiled block's
+  time over the eager block's next to it, so the machine's drift cancels. The time the compiled trainer's
+  first learning frames take, compilation included, is reported beside it.
 
-    python benchmarks/compiled_update.py [--presets paper modern] [--updates 300] [--rounds 3] [--threads 1]
+    python benchmarks/compiled_update.py [--presets paper modern] [--updates 300] [--rounds 3] [--blocks 16]
+        [--threads 1]
 """
 
 from __future__ import annotations
@@ -35,6 +43,54 @@ def build(preset: str, compile: bool, run_dir: Path):
     return build_trainer(cfg)
 
 
+def build_loop(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
+    """A trainer as ``python -m ddpg_trl.train`` builds it, past its random frames, and a function that runs
+    ``n`` frames of its loop (collect a batch, store it, make the batch's updates)."""
+    from hydra import compose, initialize_config_dir
+
+    from ddpg_trl.builder import build_trainer
+    from ddpg_trl.config import config_dir
+
+    with initialize_config_dir(str(config_dir()), version_base=None):
+        cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "logger=none", "progress=false",
+                                 f"compile={str(compile).lower()}", f"init_random_frames={warmup}", f"threads={threads}",
+                                 f"run_dir={run_dir}"])
+    trainer = build_trainer(cfg)
+    batches = iter(trainer.collector)
+
+    def frames(n: int) -> None:
+        done = 0
+        while done < n:
+            collected = trainer._store(next(batches))  # what DDPGTrainer.train does with each batch
+            trainer._learn(collected)
+            done += collected
+
+    frames(warmup)
+    return trainer, frames
+
+
+def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:
+    """Milliseconds per learning-phase frame, eager and compiled, in alternating blocks of 100 frames."""
+    loops, first_s = {}, {}
+    for compile in (False, True):
+        _, loops[compile] = build_loop(preset, compile, tmp / f"{preset}_loop_{compile}", warmup=1000, threads=threads)
+        start = time.perf_counter()
+        loops[compile](200)  # the compiled trainer compiles its policy and update here
+        first_s[compile] = time.perf_counter() - start
+    ms = {False: [], True: []}
+    for _ in range(blocks):
+        for compile, run in loops.items():
+            start = time.perf_counter()
+            run(100)
+            ms[compile].append((time.perf_counter() - start) * 10)
+    ratios = [c / e for e, c in zip(ms[False], ms[True])]
+    return {"eager_ms_per_frame": round(statistics.median(ms[False]), 2),
+            "compiled_ms_per_frame": round(statistics.median(ms[True]), 2),
+            "compiled_over_eager_median": round(statistics.median(ratios), 3),
+            "compiled_over_eager_quartiles": [round(q, 3) for q in statistics.quantiles(ratios, n=4)[::2]],
+            "first_200_frames_s": {"eager": round(first_s[False], 1), "compiled": round(first_s[True], 1)}}
+
+
 def time_updates(learner, batches) -> float:
     start = time.perf_counter()
     for batch in batches:
@@ -49,9 +105,10 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["paper", "modern"])
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--blocks", type=int, default=16, help="blocks of 100 loop frames each (0: no loop)")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    figures = {}
+    figures, loops = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in args.presets:
             eager = build(preset, False, Path(tmp) / f"{preset}_eager")
@@ -90,8 +147,12 @@ def main() -> None:
                 "first_compiled_update_s": round(compile_s, 1),
                 "warm_up_round_s": round(warm_s, 1),
             }
+            if args.blocks:
+                loops[preset] = time_loops(preset, args.blocks, Path(tmp), args.threads)
+                print(preset, loops[preset], flush=True)
     write_result("compiled_update", {"threads": args.threads, "updates_per_round": args.updates,
-                                      "rounds": args.rounds, "presets": figures})
+                                      "rounds": args.rounds, "presets": figures, "loop_blocks": args.blocks,
+                                      "loop": loops})
 
 
 if __name__ == "__main__":

@@ -5,8 +5,9 @@ run, in alternating rounds.
     python benchmarks/throughput.py [--frames 5000] [--rounds 2] [--variants ...] [--no-peer]
 
 - **Limit** of a preset: 1 / (t_env + t_update), measured in this process. t_update is one update written here in
-  plain PyTorch (the preset's widths, normalization, batch size, Adam, weight decay, soft target update, with
-  the actor's loss through the critic), t_env one raw dm_control step plus one forward of such an actor.
+  plain PyTorch (the preset's widths, normalization, batch size, optimisers as the preset configures them:
+  fused Adam, AdamW for a decoupled decay; soft target update, the actor's loss through the critic), t_env one
+  raw dm_control step plus one forward of such an actor.
 - **ddpg_trl**: real ``python -m ddpg_trl.train`` runs, frames/s of the learning phase (the median of the logged
   ``time/fps`` after the warm-up), for the defaults a user gets and for the collector options.
 - **Breakdown**: milliseconds per frame in collection, replay extend, sampling and the update, timed in this
@@ -42,6 +43,9 @@ VARIANTS = {
     "modern": ["experiment=modern"],
     "modern_ln": ["experiment=modern_ln"],
     "modern_plus": ["experiment=modern_plus"],
+    # what a run that learns for 50k frames or more gets by default (compile=auto; this budget is shorter)
+    "paper compile=true": ["experiment=paper", "compile=true"],
+    "modern compile=true": ["experiment=modern", "compile=true"],
     "modern threads=2": ["experiment=modern", "threads=2"],
     "modern num_envs=2": ["experiment=modern", "collector.num_envs=2"],
     "modern num_envs=4": ["experiment=modern", "collector.num_envs=4", "collector.frames_per_batch=20"],
@@ -88,7 +92,9 @@ def _settings(preset: str) -> dict:
             "layer_norm": bool(get("network.layer_norm", False)), "batch": int(get("buffer.batch_size")),
             "critic_wd": float(get("optim.critic.weight_decay", 0.0)), "tau": float(get("target_update.tau")),
             "lr": (float(get("optim.actor.lr")), float(get("optim.critic.lr"))),
-            "utd": float(get("trainer.utd_ratio"))}
+            "utd": float(get("trainer.utd_ratio")),
+            "optimizers": (get("optim.actor._target_"), get("optim.critic._target_")),
+            "fused": (bool(get("optim.actor.fused", False)), bool(get("optim.critic.fused", False)))}
 
 
 def _plain_networks(obs_dim: int, act_dim: int, s: dict):
@@ -128,11 +134,14 @@ def plain_update_seconds(s: dict, obs_dim: int, act_dim: int, updates: int = 300
     import copy
 
     import torch
+    from hydra.utils import get_class
 
     actor, critic = _plain_networks(obs_dim, act_dim, s)
     actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
-    opt_a = torch.optim.Adam(actor.parameters(), lr=s["lr"][0])
-    opt_c = torch.optim.Adam(critic.parameters(), lr=s["lr"][1], weight_decay=s["critic_wd"])
+    # the preset's optimisers (Adam; AdamW where the critic's decay is decoupled), fused where the preset's are
+    (actor_opt, critic_opt), (actor_fused, critic_fused) = s["optimizers"], s["fused"]
+    opt_a = get_class(actor_opt)(actor.parameters(), lr=s["lr"][0], fused=actor_fused)
+    opt_c = get_class(critic_opt)(critic.parameters(), lr=s["lr"][1], weight_decay=s["critic_wd"], fused=critic_fused)
     n = s["batch"]
     data = [torch.randn(n, obs_dim), torch.rand(n, act_dim) * 2 - 1, torch.rand(n, 1), torch.randn(n, obs_dim)]
     params = [p for net in (actor, critic) for p in net.parameters()]
@@ -325,8 +334,9 @@ def main() -> None:
               "limit": {p: {"rounds": v, "limit_fps": statistics.median(r["limit_fps"] for r in v)}
                         for p, v in limits.items()}}
     # each round's own ratio, so the machine's drift between rounds cancels
-    result["ratio_to_limit"] = {p: [round(f / r["limit_fps"], 3) for f, r in zip(fps[p], limits[p])]
-                                for p in limits}
+    # a preset's limit also bounds its compiled variant (the same update, one thread)
+    result["ratio_to_limit"] = {name: [round(f / r["limit_fps"], 3) for f, r in zip(fps[name], limits[p])]
+                                for p in limits for name in (p, f"{p} compile=true") if name in fps}
     if peer and "modern" in fps:
         result["ratio_to_sb3"] = {
             name: [round(f / s, 3) for f, s in zip(fps[name], peer["sb3 default threads"])]

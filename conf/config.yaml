@@ -24,6 +24,7 @@ eval_episodes: 5
 checkpoint_every: 50_000
 device: cpu
 threads: 1
+compile: auto   # torch.compile the update and the acting policy: true | false | auto (true when a run learns for 50k frames or more)
 progress: true
 checkpoint_keep: 3       # checkpoint files kept, newest first (0: every one)
 run_dir: ${hydra:runtime.output_dir}
@@ -80,7 +81,7 @@ learner:
   final_lr_scale: ${oc.select:optim.final_lr_scale,1.0}  # an optim node of your own may leave it out
   total_frames: ${total_frames}
   init_random_frames: ${init_random_frames}
-  compile: false           # torch.compile the loss's forward and backward passes
+  compile: ${ddpg_trl.compiled:${compile},${total_frames},${init_random_frames}}  # torch.compile the loss's forward and backward passes
   cudagraphs: false        # record the whole update as one CUDA graph and replay it (device=cuda only)
 
 # What the collector runs: called with the actor and the exploration module (TorchRL's sequence of the two:

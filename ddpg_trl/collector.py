@@ -13,6 +13,8 @@ from collections import OrderedDict
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 
+from ddpg_trl.learner import COMPILE_KWARGS
+
 STEP_KEY = "current_step"
 
 
@@ -21,7 +23,9 @@ class ResumableCollector(Collector):
     in :meth:`state_dict`.
 
     Takes the same arguments as ``Collector``. The environment's simulator state is not in here: the trainer
-    restores it into the env it built and passed as ``create_env_fn``.
+    restores it into the env it built and passed as ``create_env_fn``. ``compile_policy=True`` compiles the
+    policy with the learner's settings (``COMPILE_KWARGS``): its exploration noise is then the noise the eager
+    policy would draw.
 
     Example:
         >>> collector = ResumableCollector(env, policy, frames_per_batch=10, total_frames=100)  # doctest: +SKIP
@@ -30,6 +34,10 @@ class ResumableCollector(Collector):
     """
 
     resumes_mid_episode = True  # the trainer reads this to tell the user whether an episode is cut on resume
+
+    def __init__(self, *args, compile_policy: bool | dict | None = None, **kwargs) -> None:
+        super().__init__(*args, compile_policy=COMPILE_KWARGS if compile_policy is True else compile_policy,
+                         **kwargs)
 
     def state_dict(self) -> OrderedDict:
         state = super().state_dict()

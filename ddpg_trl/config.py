@@ -61,6 +61,9 @@ class TrainConfig:
     checkpoint_keep: int = 3  # checkpoint files kept, newest first (0: every one)
     device: str = "cpu"
     threads: int = 1  # torch intra-op threads; on small CPUs, 1 avoids collector/learner contention
+    # torch.compile the update and the acting policy: true, false or "auto" (true for runs that learn for at
+    # least COMPILE_MIN_FRAMES frames, where the first compilation pays for itself)
+    compile: Any = "auto"
     progress: bool = True  # show a progress bar
     run_dir: Optional[str] = None  # the run's output directory (Hydra's, unless set)
     resume: Optional[str] = None  # a run directory to continue, or "auto": continue run_dir if it has a checkpoint
@@ -108,6 +111,22 @@ def _cores_per_job(threads: int) -> int:
     return max(1, min(int(threads), _cores()))
 
 
+# Frames of learning (total_frames - init_random_frames) from which compile=auto compiles: the compiled update and
+# policy save about 1.5-2.5 ms a frame on a CPU, and compiling them costs 30-60 s the first time (seconds
+# once torch's cache holds them), repaid after 20k-40k frames (benchmarks/README.md#compiling-the-update).
+COMPILE_MIN_FRAMES = 50_000
+COMPILE_MODES = (True, False, "auto")
+
+
+def _compiled(mode, total_frames, init_random_frames) -> bool:
+    # What compile=MODE means for this run: compile=auto compiles runs that learn long enough to repay it.
+    if mode not in COMPILE_MODES:
+        raise ConfigError(f"compile must be true, false or auto, got {mode!r}")
+    if mode == "auto":
+        return int(total_frames) - int(init_random_frames) >= COMPILE_MIN_FRAMES
+    return bool(mode)
+
+
 def _repeated(reward_range, *repeats):
     # The range of a reward summed over an action's repeats (frame_skip, action_repeat: absent ones are 1).
     if reward_range is None:
@@ -118,7 +137,7 @@ def _repeated(reward_range, *repeats):
 
 for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.repeated", _repeated),
                          ("ddpg_trl.parallel_jobs", _parallel_jobs), ("ddpg_trl.cores", _cores),
-                         ("ddpg_trl.cores_per_job", _cores_per_job)):
+                         ("ddpg_trl.cores_per_job", _cores_per_job), ("ddpg_trl.compiled", _compiled)):
     if not OmegaConf.has_resolver(_name):
         OmegaConf.register_new_resolver(_name, _resolver)
 
@@ -149,6 +168,7 @@ def validate(cfg) -> None:
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
         (cfg.checkpoint_keep >= 0, f"checkpoint_keep must be >= 0 (0 keeps every checkpoint), got {cfg.checkpoint_keep}"),
         (cfg.threads > 0, "threads must be positive"),
+        (cfg.compile in COMPILE_MODES, f"compile must be true, false or auto, got {cfg.compile!r}"),
         (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]
     checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)

@@ -21,6 +21,9 @@ UPDATE_ORDERS = ("sequential", "joint")
 # torch.compile's graphs must exist before the capture.
 CUDAGRAPH_WARMUP = 5
 PRIORITY_KEY = "td_error"  # TorchRL's default priority key, which its losses and buffers share
+# torch.compile's settings for the update and the acting policy: random ops (exploration noise, TD3's target
+# noise) fall back to torch's own, so a compiled run draws the same random numbers as an eager one.
+COMPILE_KWARGS = {"options": {"fallback_random": True}}
 
 
 def loss_halves(loss):
@@ -70,7 +73,8 @@ class DDPGLearner:
         total_frames: the frame count at which the schedule ends.
         init_random_frames: the frame count at which it starts.
         compile: compile the loss's forward and backward passes with ``torch.compile`` (the first updates
-            then take the compilation's time; the results are those of the eager update up to float rounding).
+            then take the compilation's time; the results are those of the eager update up to float rounding,
+            and random ops draw what they would draw eagerly: ``COMPILE_KWARGS``).
         cudagraphs: record the whole update (losses, both optimiser steps, target update) as one CUDA graph
             after ``CUDAGRAPH_WARMUP`` eager updates and replay it (``tensordict.nn.CudaGraphModule``); the
             learning rates become device tensors, so the schedule still reaches the replayed steps. Needs the
@@ -93,13 +97,13 @@ class DDPGLearner:
         self.actor_optimizer, self.critic_optimizer = actor_optimizer, critic_optimizer
         self.update_order, self.final_lr_scale = update_order, final_lr_scale
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
-        self.updates, self.cudagraphs = 0, cudagraphs
+        self.updates, self.cudagraphs, self.compiled = 0, cudagraphs, compile
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         self._modes = ModeSwitch(actor, critic)
         # A loss may declare that its actor (and the targets) step once every few critic steps (TD3's delay).
         self.actor_delay = int(getattr(loss, "actor_delay", 1))
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
-        wrap = torch.compile if compile else (lambda f: f)
+        wrap = partial(torch.compile, **COMPILE_KWARGS) if compile else (lambda f: f)
         if update_order == "joint":
             self._joint = wrap(loss)
         else:

@@ -169,6 +169,7 @@ def upgrade_config(saved: dict) -> dict:
     for key in unset:
         node, leaf = key.split(".")
         saved.setdefault(node, copy.deepcopy(defaults[node]))[leaf] = CHANGED_DEFAULTS[key]
+    saved.setdefault("compile", False)  # runs made before the key existed were eager, and continue so
     for key in ("preset", "obs", "ablation"):  # restated Hydra's choices, read from .hydra/hydra.yaml now
         saved.pop(key, None)
     for key in ("learner", "evaluator", "checkpoint_keep", "policy", "n_step_returns"):

@@ -80,6 +80,8 @@ CASES = [
      ["learner.update_order must be one of sequential, joint, got 'actor_first'"]),
     ("CUDA graphs on the CPU", "train", ["+task=pendulum", "learner.cudagraphs=true"], None,
      ["learner.cudagraphs=true records CUDA graphs: it needs device=cuda, got device=cpu"]),
+    ("unknown compile mode", "train", ["+task=pendulum", "compile=maybe"], None,
+     ["compile must be true, false or auto, got 'maybe'"]),
     ("negative checkpoint_keep", "train", ["+task=pendulum", "checkpoint_keep=-1"], None,
      ["checkpoint_keep must be >= 0"]),
     ("key that moved", "train", ["+task=pendulum", "trainer.update_order=joint"], None,

@@ -10,8 +10,9 @@ import pytest
 import torch
 
 from ddpg_trl.checkpoint import load_checkpoint
+from ddpg_trl.collector import STEP_KEY
 from ddpg_trl.metrics import read_metrics
-from tests.conftest import TINY, build, fill, run_module, update
+from tests.conftest import TINY, build, compose_config, fill, run_module, update
 
 HERE = Path(__file__).resolve().parent
 
@@ -147,6 +148,39 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
         assert a == pytest.approx(b, rel=1e-4, abs=1e-6)
     for p, q in zip(eager.learner.actor.parameters(), compiled.learner.actor.parameters()):
         assert torch.allclose(p, q, atol=1e-5)
+
+
+def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
+    """compile=auto compiles the update and the acting policy of state runs with 50k frames of learning or
+    more; true and false decide for any run."""
+    def compiled(*overrides):
+        cfg = compose_config(["+task=pendulum", *overrides])
+        return cfg.learner.compile, cfg.collector.compile_policy
+
+    assert compiled("total_frames=55000", "init_random_frames=5000") == (True, True)
+    assert compiled("total_frames=54999", "init_random_frames=5000") == (False, False)
+    assert compiled("total_frames=300", "compile=true") == (True, True)
+    assert compiled("compile=false") == (False, False)  # the default 1M frames would compile
+    assert compiled("obs=pixels") == (False, False)  # not measured from pixels: auto leaves them eager
+    assert compiled("obs=pixels", "compile=true") == (True, True)
+
+
+def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path):
+    """The compiled policy draws the eager policy's OU noise: same seed, same actions and noise state, up to
+    float rounding (torch.compile's own random ops would draw other numbers)."""
+    rollouts, noise = {}, {}
+    for mode in ("false", "true"):
+        trainer = build(tmp_path / mode, f"compile={mode}", "init_random_frames=0", "total_frames=40",
+                        "network.hidden_sizes=[32,32]")
+        assert trainer.collector.compiled_policy == trainer.learner.compiled == (mode == "true")
+        rollouts[mode] = torch.cat([batch.clone() for batch in trainer.collector])
+        noise[mode] = trainer.collector.state_dict()[STEP_KEY]["_ou_prev_noise"]  # where the process stands
+        trainer.collector.shutdown()
+    eager, compiled = rollouts["false"], rollouts["true"]
+    assert eager.batch_size == compiled.batch_size == torch.Size([40])
+    assert noise["false"].abs().max() > 0.01 and torch.allclose(noise["false"], noise["true"], atol=1e-5)
+    for key in ("action", ("next", "observation")):
+        assert torch.allclose(eager[key], compiled[key], atol=1e-5), key
 
 
 def test_a_checkpoint_with_a_gpus_random_state_resumes_on_a_machine_without_one(tmp_path):

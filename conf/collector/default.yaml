@@ -6,5 +6,6 @@ frames_per_batch: 10      # frames per collector iteration; updates follow each 
 total_frames: ${total_frames}
 init_random_frames: ${init_random_frames}
 device: ${device}
+compile_policy: ${ddpg_trl.compiled:${compile},${total_frames},${init_random_frames}}  # torch.compile the acting policy (the top-level compile key)
 num_envs: 1               # envs stepped as one batch (a SerialEnv); frames_per_batch counts all of their steps
 policy_sync_every: 0      # updates between sending the policy's weights to the collector (0: never; in-process it acts with the trainer's)
