@@ -45,7 +45,7 @@ VARIANTS = {
     "modern_plus": ["experiment=modern_plus"],
     # what a run that learns for 50k frames or more gets by default (compile=auto; this budget is shorter)
     "paper compile=true": ["experiment=paper", "compile=true"],
-    "modern compile=true": ["experiment=modern", "compile=true"],
+    "modern_ln compile=true": ["experiment=modern_ln", "compile=true"],
     "modern threads=2": ["experiment=modern", "threads=2"],
     "modern num_envs=2": ["experiment=modern", "collector.num_envs=2"],
     "modern num_envs=4": ["experiment=modern", "collector.num_envs=4", "collector.frames_per_batch=20"],
@@ -213,7 +213,8 @@ def limit_fps(preset: str, threads: int = 1) -> dict:
 
 def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> dict:
     """Milliseconds per frame in each phase of the loop (collect, extend, sample, update), timed in this
-    process on a trainer built as ``python -m ddpg_trl.train`` builds it, after 1000 frames of warm-up."""
+    process on a trainer built as ``python -m ddpg_trl.train`` builds it for a full run (compile=auto compiles
+    where the preset does), after 1000 random frames and 200 learning ones of warm-up."""
     import torch
     from hydra import compose, initialize_config_dir
 
@@ -228,6 +229,10 @@ def breakdown_ms(overrides: list[str], batches: int = 200, threads: int = 1) -> 
         batches_iter = iter(collector)
         while len(buffer) < 1000:
             buffer.extend(next(batches_iter).reshape(-1))
+        for _ in range(20):  # untimed: a compiled policy and update (compile=auto) compile here
+            buffer.extend(next(batches_iter).reshape(-1))
+            for sample in trainer.sample_minibatches(10):
+                learner.update(sample)
         spent = dict.fromkeys(("collect", "extend", "sample", "update"), 0.0)
         frames = 0
         for _ in range(batches):
@@ -313,6 +318,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--no-peer", action="store_true", help="skip Stable-Baselines3")
+    parser.add_argument("--result", default="throughput", help="results/RESULT.json (a subset of the variants "
+                                                                  "under a name of its own)")
     args = parser.parse_args()
 
     fps: dict[str, list[float]] = {name: [] for name in args.variants}
@@ -348,7 +355,7 @@ def main() -> None:
     result["breakdown_ms_per_frame"] = breakdown
     result["note"] = ("frames/s of the learning phase with one gradient step per frame; ddpg_trl at threads=1 (its "
                       "default) unless the variant says otherwise")
-    write_result("throughput", result)
+    write_result(args.result, result, script="throughput.py")
 
 
 if __name__ == "__main__":

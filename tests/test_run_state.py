@@ -160,9 +160,11 @@ def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
     assert compiled("total_frames=55000", "init_random_frames=5000") == (True, True)
     assert compiled("total_frames=54999", "init_random_frames=5000") == (False, False)
     assert compiled("total_frames=300", "compile=true") == (True, True)
-    assert compiled("compile=false") == (False, False)  # the default 1M frames would compile
-    assert compiled("obs=pixels") == (False, False)  # not measured from pixels: auto leaves them eager
+    assert compiled("compile=false", "total_frames=60000") == (False, False)
+    assert compiled("obs=pixels", "total_frames=60000") == (False, False)  # pixels not measured: left eager
     assert compiled("obs=pixels", "compile=true") == (True, True)
+    assert compiled("experiment=modern", "total_frames=60000") == (False, False)  # measured slower compiled
+    assert compiled("experiment=modern_plus", "total_frames=60000") == (True, True)  # LayerNorm: faster compiled
 
 
 def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path):

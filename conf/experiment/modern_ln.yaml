@@ -5,5 +5,6 @@
 defaults:
   - modern
   - _self_
+compile: auto   # unlike modern's, its LayerNorm update runs faster compiled (benchmarks/README.md#compiling-the-update)
 network:
   layer_norm: true

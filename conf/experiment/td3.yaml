@@ -6,6 +6,7 @@
 defaults:
   - override /loss: td3
   - override /exploration: gaussian
+compile: false   # compiled TD3 not measured for speed (compile=true compiles it)
 init_random_frames: 10_000
 network:
   hidden_sizes: [400, 300]
