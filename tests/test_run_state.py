@@ -167,6 +167,21 @@ def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
     assert compiled("experiment=modern_plus", "total_frames=60000") == (True, True)  # LayerNorm: faster compiled
 
 
+def test_a_run_made_before_compile_existed_continues_eager():
+    """Today a long run compiles by default; one saved before the key existed resumes as it ran."""
+    from omegaconf import OmegaConf
+
+    from ddpg_trl.config import TrainConfig
+    from ddpg_trl.train import upgrade_config
+
+    cfg = compose_config(["+task=pendulum", "total_frames=600000"])
+    assert cfg.learner.compile and cfg.collector.compile_policy
+    saved = OmegaConf.to_container(cfg, resolve=False)
+    del saved["compile"], saved["learner"]["compile"], saved["collector"]["compile_policy"]
+    upgraded = OmegaConf.merge(OmegaConf.structured(TrainConfig), upgrade_config(saved))
+    assert upgraded.learner.compile is False and not upgraded.collector.get("compile_policy", False)
+
+
 def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path):
     """The compiled policy draws the eager policy's OU noise: same seed, same actions and noise state, up to
     float rounding (torch.compile's own random ops would draw other numbers)."""
