@@ -111,9 +111,9 @@ def _cores_per_job(threads: int) -> int:
     return max(1, min(int(threads), _cores()))
 
 
-# Frames of learning (total_frames - init_random_frames) from which compile=auto compiles: the compiled update and
-# policy save about 1.5-2.5 ms a frame on a CPU, and compiling them costs 30-60 s the first time (seconds
-# once torch's cache holds them), repaid after 20k-40k frames (benchmarks/README.md#compiling-the-update).
+# Frames of learning (total_frames - init_random_frames) from which compile=auto compiles: compiled, the update and
+# policy saved 2.2-2.5 ms a frame on a 2-core CPU, and compiling them took about 50 s the first time (seconds
+# once torch's cache holds them), repaid after about 23k frames (benchmarks/README.md#compiling-the-update).
 COMPILE_MIN_FRAMES = 50_000
 COMPILE_MODES = (True, False, "auto")
 
