@@ -65,6 +65,24 @@ def test_the_default_collector_resumes_mid_episode_without_a_note(tmp_path):
     assert "new episode" not in proc.stdout
 
 
+def test_a_compiled_run_resumes_exactly(tmp_path):
+    """What a long run gets by default (compile=auto compiles it): stopped and resumed, compile=true gives the
+    uninterrupted run's numbers."""
+    args = ["+task=cartpole_swingup", *TINY, "logger=none", "compile=true"]
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    for run_dir, frames in ((whole, 400), (parts, 200)):
+        proc = run_module("ddpg_trl.train", *args, f"total_frames={frames}", f"hydra.run.dir={run_dir}", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_module("ddpg_trl.train", f"resume={parts}", "total_frames=400", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+    def figures(run_dir):
+        return [{k: v for k, v in row.items() if not k.startswith("time/")} for row in read_metrics(run_dir)]
+
+    assert any("loss/critic" in row for row in figures(whole))  # it learned, compiled, before and after the stop
+    assert figures(parts) == figures(whole)
+
+
 def test_a_run_checkpointed_by_the_previous_release_resumes(tmp_path):
     """``tests/data/format1_run`` was written by the release before the trainer split (the flat checkpoint
     layout, ``trainer.update_order`` in the trainer's node): it continues, its update count and replay intact."""
