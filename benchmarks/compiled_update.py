@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from _common import write_result  # noqa: E402
 
 
-def build(preset: str, compile: bool, run_dir: Path):
+def build(preset: str, run_dir: Path, *overrides: str):
+    """A trainer for cartpole_swingup from states, built as ``python -m ddpg_trl.train`` builds it."""
     from hydra import compose, initialize_config_dir
 
     from ddpg_trl.builder import build_trainer
@@ -38,24 +39,15 @@ def build(preset: str, compile: bool, run_dir: Path):
 
     with initialize_config_dir(str(config_dir()), version_base=None):
         cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "logger=none", "progress=false",
-                                 "buffer.storage.max_size=5000", f"learner.compile={str(compile).lower()}",
-                                 f"run_dir={run_dir}"])
+                                 *overrides, f"run_dir={run_dir}"])
     return build_trainer(cfg)
 
 
-def build_loop(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
-    """A trainer as ``python -m ddpg_trl.train`` builds it, past its random frames, and a function that runs
-    ``n`` frames of its loop (collect a batch, store it, make the batch's updates)."""
-    from hydra import compose, initialize_config_dir
-
-    from ddpg_trl.builder import build_trainer
-    from ddpg_trl.config import config_dir
-
-    with initialize_config_dir(str(config_dir()), version_base=None):
-        cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "logger=none", "progress=false",
-                                 f"compile={str(compile).lower()}", f"init_random_frames={warmup}", f"threads={threads}",
-                                 f"run_dir={run_dir}"])
-    trainer = build_trainer(cfg)
+def loop_frames(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
+    """A function that runs ``n`` frames of a trainer's loop (collect a batch, store it, make the batch's updates),
+    the trainer built with ``compile`` and past its ``warmup`` random frames."""
+    trainer = build(preset, run_dir, f"compile={str(compile).lower()}", f"init_random_frames={warmup}",
+                    f"threads={threads}")
     batches = iter(trainer.collector)
 
     def frames(n: int) -> None:
@@ -66,14 +58,14 @@ def build_loop(preset: str, compile: bool, run_dir: Path, warmup: int, threads: 
             done += collected
 
     frames(warmup)
-    return trainer, frames
+    return frames
 
 
 def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:
     """Milliseconds per learning-phase frame, eager and compiled, in alternating blocks of 100 frames."""
     loops, first_s = {}, {}
     for compile in (False, True):
-        _, loops[compile] = build_loop(preset, compile, tmp / f"{preset}_loop_{compile}", warmup=1000, threads=threads)
+        loops[compile] = loop_frames(preset, compile, tmp / f"{preset}_loop_{compile}", warmup=1000, threads=threads)
         start = time.perf_counter()
         loops[compile](200)  # the compiled trainer compiles its policy and update here
         first_s[compile] = time.perf_counter() - start
@@ -111,8 +103,9 @@ def main() -> None:
     figures, loops = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in args.presets:
-            eager = build(preset, False, Path(tmp) / f"{preset}_eager")
-            compiled = build(preset, True, Path(tmp) / f"{preset}_compiled")
+            small = "buffer.storage.max_size=5000"
+            eager = build(preset, Path(tmp) / f"{preset}_eager", small, "learner.compile=false")
+            compiled = build(preset, Path(tmp) / f"{preset}_compiled", small, "learner.compile=true")
             torch.set_num_threads(args.threads)
             saved = io.BytesIO()
             torch.save(eager.learner.state_dict(), saved)

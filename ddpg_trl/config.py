@@ -116,12 +116,13 @@ def _cores_per_job(threads: int) -> int:
 # once torch's cache holds them), repaid after about 23k frames (benchmarks/README.md#compiling-the-update).
 COMPILE_MIN_FRAMES = 50_000
 COMPILE_MODES = (True, False, "auto")
+COMPILE_MODE_ERROR = "compile must be true, false or auto, got {!r}"
 
 
 def _compiled(mode, total_frames, init_random_frames) -> bool:
     # What compile=MODE means for this run: compile=auto compiles runs that learn long enough to repay it.
     if mode not in COMPILE_MODES:
-        raise ConfigError(f"compile must be true, false or auto, got {mode!r}")
+        raise ConfigError(COMPILE_MODE_ERROR.format(mode))
     if mode == "auto":
         return int(total_frames) - int(init_random_frames) >= COMPILE_MIN_FRAMES
     return bool(mode)
@@ -168,7 +169,7 @@ def validate(cfg) -> None:
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
         (cfg.checkpoint_keep >= 0, f"checkpoint_keep must be >= 0 (0 keeps every checkpoint), got {cfg.checkpoint_keep}"),
         (cfg.threads > 0, "threads must be positive"),
-        (cfg.compile in COMPILE_MODES, f"compile must be true, false or auto, got {cfg.compile!r}"),
+        (cfg.compile in COMPILE_MODES, COMPILE_MODE_ERROR.format(cfg.compile)),
         (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]
     checks += _device_checks(str(cfg.device)) + _network_checks(cfg) + _exploration_checks(cfg)
