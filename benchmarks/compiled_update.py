@@ -11,14 +11,19 @@ learning-phase frames of the training loop.
   time over the eager block's next to it, so the machine's drift cancels. The time the compiled trainer's
   first learning frames take, compilation included, is reported beside it.
 
-    python benchmarks/compiled_update.py [--presets paper modern] [--updates 300] [--rounds 3] [--blocks 16]
-        [--threads 1]
+    python benchmarks/compiled_update.py [--presets paper modern 'modern collector.compile_policy=false']
+        [--updates 300] [--rounds 3] [--blocks 16] [--threads 1]
+
+A preset may carry overrides after its name, applied to both sides: ``'modern collector.compile_policy=false'``
+compiles only the update on the compiled side.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import io
+import re
 import statistics
 import sys
 import tempfile
@@ -30,17 +35,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from _common import write_result  # noqa: E402
 
 
-def build(preset: str, run_dir: Path, *overrides: str):
-    """A trainer for cartpole_swingup from states, built as ``python -m ddpg_trl.train`` builds it."""
+def build(variant: str, run_dir: Path, *overrides: str):
+    """A trainer for cartpole_swingup built as ``python -m ddpg_trl.train`` builds it; ``variant`` is an experiment
+    name, optionally followed by overrides (``"modern collector.compile_policy=false"``)."""
     from hydra import compose, initialize_config_dir
 
     from ddpg_trl.builder import build_trainer
     from ddpg_trl.config import config_dir
 
     with initialize_config_dir(str(config_dir()), version_base=None):
+        preset, *variant_overrides = variant.split()
         cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "logger=none", "progress=false",
-                                 *overrides, f"run_dir={run_dir}"])
+                                 *overrides, *variant_overrides, f"run_dir={run_dir}"])
     return build_trainer(cfg)
+
+
+def slug(variant: str) -> str:
+    """A directory name for a variant."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", variant)
 
 
 def loop_frames(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
@@ -65,7 +77,7 @@ def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:
     """Milliseconds per learning-phase frame, eager and compiled, in alternating blocks of 100 frames."""
     loops, first_s = {}, {}
     for compile in (False, True):
-        loops[compile] = loop_frames(preset, compile, tmp / f"{preset}_loop_{compile}", warmup=1000, threads=threads)
+        loops[compile] = loop_frames(preset, compile, tmp / f"{slug(preset)}_loop_{compile}", warmup=1000, threads=threads)
         start = time.perf_counter()
         loops[compile](200)  # the compiled trainer compiles its policy and update here
         first_s[compile] = time.perf_counter() - start
@@ -99,13 +111,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--blocks", type=int, default=16, help="blocks of 100 loop frames each (0: no loop)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--result", default="compiled_update", help="results/RESULT.json (for a subset of presets)")
     args = parser.parse_args()
     figures, loops = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in args.presets:
             small = "buffer.storage.max_size=5000"
-            eager = build(preset, Path(tmp) / f"{preset}_eager", small, "learner.compile=false")
-            compiled = build(preset, Path(tmp) / f"{preset}_compiled", small, "learner.compile=true")
+            eager = build(preset, Path(tmp) / f"{slug(preset)}_eager", small, "learner.compile=false")
+            compiled = build(preset, Path(tmp) / f"{slug(preset)}_compiled", small, "learner.compile=true")
             torch.set_num_threads(args.threads)
             saved = io.BytesIO()
             torch.save(eager.learner.state_dict(), saved)
@@ -140,12 +153,15 @@ def main() -> None:
                 "first_compiled_update_s": round(compile_s, 1),
                 "warm_up_round_s": round(warm_s, 1),
             }
+            del eager, compiled, batches  # two pixel trainers and their buffers take gigabytes
+            gc.collect()
             if args.blocks:
                 loops[preset] = time_loops(preset, args.blocks, Path(tmp), args.threads)
                 print(preset, loops[preset], flush=True)
-    write_result("compiled_update", {"threads": args.threads, "updates_per_round": args.updates,
+                gc.collect()
+    write_result(args.result, {"threads": args.threads, "updates_per_round": args.updates,
                                       "rounds": args.rounds, "presets": figures, "loop_blocks": args.blocks,
-                                      "loop": loops})
+                                      "loop": loops}, script="compiled_update.py")
 
 
 if __name__ == "__main__":

@@ -150,12 +150,20 @@ def test_a_batchs_minibatches_drawn_in_one_call_are_the_ones_drawn_one_at_a_time
         assert all(torch.equal(a.get(k), b.get(k)) for k in a.keys(True, True))
 
 
-@pytest.mark.parametrize("order", ["sequential", "joint"])
-def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, order):
-    eager = build(tmp_path / "eager", "experiment=modern", "network.hidden_sizes=[32,32]",
-                  f"learner.update_order={order}", task="pendulum")
-    compiled = build(tmp_path / "compiled", "experiment=modern", "network.hidden_sizes=[32,32]",
-                     f"learner.update_order={order}", "learner.compile=true", task="pendulum")
+# The paper's pixel networks (conv layers with batch norm), small enough to compile in seconds
+PIXEL_NETS = ["obs=pixels", "env.size=32", "network.channels=[8,8]", "network.strides=[2,2]",
+              "network.hidden_sizes=[16,16]", "buffer.storage.max_size=1000"]
+
+
+@pytest.mark.parametrize("task, overrides", [
+    ("pendulum", ["experiment=modern", "network.hidden_sizes=[32,32]", "learner.update_order=sequential"]),
+    ("pendulum", ["experiment=modern", "network.hidden_sizes=[32,32]", "learner.update_order=joint"]),
+    # compile=auto compiles pixel runs too: conv layers with batch norm, from the frame buffer
+    ("cartpole_swingup", PIXEL_NETS),
+], ids=["sequential", "joint", "pixels"])
+def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, task, overrides):
+    eager = build(tmp_path / "eager", *overrides, task=task)
+    compiled = build(tmp_path / "compiled", *overrides, "learner.compile=true", task=task)
     saved = io.BytesIO()
     torch.save(eager.learner.state_dict(), saved)
     saved.seek(0)
@@ -179,9 +187,11 @@ def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
     assert compiled("total_frames=54999", "init_random_frames=5000") == (False, False)
     assert compiled("total_frames=300", "compile=true") == (True, True)
     assert compiled("compile=false", "total_frames=60000") == (False, False)
-    assert compiled("obs=pixels", "total_frames=60000") == (False, False)  # pixels not measured: left eager
-    assert compiled("obs=pixels", "compile=true") == (True, True)
+    assert compiled("obs=pixels", "total_frames=60000") == (True, True)  # the paper's conv nets: faster compiled
+    assert compiled("obs=pixels", "total_frames=300", "compile=true") == (True, True)
     assert compiled("experiment=modern", "total_frames=60000") == (False, False)  # measured slower compiled
+    assert compiled("experiment=modern", "obs=pixels", "total_frames=60000") == (False, False)
+    assert compiled("experiment=td3", "total_frames=60000") == (False, False)  # measured slower compiled
     assert compiled("experiment=modern_plus", "total_frames=60000") == (True, True)  # LayerNorm: faster compiled
 
 
@@ -200,13 +210,14 @@ def test_a_run_made_before_compile_existed_continues_eager():
     assert upgraded.learner.compile is False and not upgraded.collector.get("compile_policy", False)
 
 
-def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path):
+@pytest.mark.parametrize("overrides, observed", [(["network.hidden_sizes=[32,32]"], "observation"),
+                                                 (PIXEL_NETS, "pixels")], ids=["state", "pixels"])
+def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path, overrides, observed):
     """The compiled policy draws the eager policy's OU noise: same seed, same actions and noise state, up to
     float rounding (torch.compile's own random ops would draw other numbers)."""
     rollouts, noise = {}, {}
     for mode in ("false", "true"):
-        trainer = build(tmp_path / mode, f"compile={mode}", "init_random_frames=0", "total_frames=40",
-                        "network.hidden_sizes=[32,32]")
+        trainer = build(tmp_path / mode, f"compile={mode}", "init_random_frames=0", "total_frames=40", *overrides)
         assert trainer.collector.compiled_policy == trainer.learner.compiled == (mode == "true")
         rollouts[mode] = torch.cat([batch.clone() for batch in trainer.collector])
         noise[mode] = trainer.collector.state_dict()[STEP_KEY]["_ou_prev_noise"]  # where the process stands
@@ -214,8 +225,8 @@ def test_a_compiled_policy_acts_and_explores_as_the_eager_one(tmp_path):
     eager, compiled = rollouts["false"], rollouts["true"]
     assert eager.batch_size == compiled.batch_size == torch.Size([40])
     assert noise["false"].abs().max() > 0.01 and torch.allclose(noise["false"], noise["true"], atol=1e-5)
-    for key in ("action", ("next", "observation")):
-        assert torch.allclose(eager[key], compiled[key], atol=1e-5), key
+    for key in ("action", ("next", observed)):
+        assert torch.allclose(eager[key].float(), compiled[key].float(), atol=1e-5), key
 
 
 def test_a_checkpoint_with_a_gpus_random_state_resumes_on_a_machine_without_one(tmp_path):

@@ -6,6 +6,5 @@ defaults:
   - override /env: dmcontrol_pixels
   - override /network: conv
   - override /buffer: frames
-compile: false     # compile=auto compiles state runs only: compiling the conv networks is not measured yet (compile=true does it)
 trainer:
   sample_ahead: 1  # one draw per update: a pixel batch's copying dwarfs a draw's overhead, and 10 together ran 21% slower
