@@ -1,8 +1,9 @@
 """Eager against compiled (``compile=true``), one process, as ratios: the learner's update alone, and whole
 learning-phase frames of the training loop.
 
-- **Update**: both learners are built from the same config (cartpole_swingup from states) and share weights
-  and batches. Each preset is timed in alternating rounds of eager and compiled updates after the
+- **Update**: both learners are built from the same config (cartpole_swingup, from states unless the preset's
+  overrides say ``obs=pixels``) and share weights and batches, ``--updates`` of them drawn ahead (from pixels
+  with batches of 256, keep it small: 100 such batches take 13 GB). Each preset is timed in alternating rounds of eager and compiled updates after the
   compilation's warm-up. The compiled learner's losses must agree with the eager one's before anything is
   timed.
 - **Loop** (``--blocks N``): two trainers, ``compile=false`` and ``compile=true``, each run the loop's own work
@@ -15,7 +16,8 @@ learning-phase frames of the training loop.
         [--updates 300] [--rounds 3] [--blocks 16] [--threads 1]
 
 A preset may carry overrides after its name, applied to both sides: ``'modern collector.compile_policy=false'``
-compiles only the update on the compiled side.
+compiles only the update on the compiled side; ``'paper obs=pixels buffer.storage.max_size=20000'`` times it from
+pixels with buffers that fit in memory.
 """
 
 from __future__ import annotations
