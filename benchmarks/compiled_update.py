@@ -3,9 +3,9 @@ learning-phase frames of the training loop.
 
 - **Update**: both learners are built from the same config (cartpole_swingup, from states unless the preset's
   overrides say ``obs=pixels``) and share weights and batches, ``--updates`` of them drawn ahead (from pixels
-  with batches of 256, keep it small: 100 such batches take 13 GB). Each preset is timed in alternating rounds of eager and compiled updates after the
-  compilation's warm-up. The compiled learner's losses must agree with the eager one's before anything is
-  timed.
+  with batches of 256, keep it small: 100 such batches take 13 GB). Each preset is timed in alternating rounds
+  of eager and compiled updates after the compilation's warm-up. The compiled learner's losses must agree with
+  the eager one's before anything is timed.
 - **Loop** (``--blocks N``): two trainers, ``compile=false`` and ``compile=true``, each run the loop's own work
   per collected batch (collect with the policy, store, sample, update) in alternating blocks of 100 frames
   after the random warm-up and the compilation; the figure is the median over blocks of the compiled block's
@@ -37,8 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from _common import write_result  # noqa: E402
 
 
-def build(variant: str, run_dir: Path, *overrides: str):
-    """A trainer for cartpole_swingup built as ``python -m ddpg_trl.train`` builds it; ``variant`` is an experiment
+def build(preset: str, run_dir: Path, *overrides: str):
+    """A trainer for cartpole_swingup built as ``python -m ddpg_trl.train`` builds it; ``preset`` is an experiment
     name, optionally followed by overrides (``"modern collector.compile_policy=false"``)."""
     from hydra import compose, initialize_config_dir
 
@@ -46,15 +46,15 @@ def build(variant: str, run_dir: Path, *overrides: str):
     from ddpg_trl.config import config_dir
 
     with initialize_config_dir(str(config_dir()), version_base=None):
-        preset, *variant_overrides = variant.split()
-        cfg = compose("config", ["+task=cartpole_swingup", f"experiment={preset}", "logger=none", "progress=false",
-                                 *overrides, *variant_overrides, f"run_dir={run_dir}"])
+        experiment, *preset_overrides = preset.split()
+        cfg = compose("config", ["+task=cartpole_swingup", f"experiment={experiment}", "logger=none", "progress=false",
+                                 *overrides, *preset_overrides, f"run_dir={run_dir}"])
     return build_trainer(cfg)
 
 
-def slug(variant: str) -> str:
-    """A directory name for a variant."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", variant)
+def slug(preset: str) -> str:
+    """A directory name for a preset and its overrides (no ``=``, which Hydra would read in ``run_dir=``)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", preset)
 
 
 def loop_frames(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
@@ -79,7 +79,8 @@ def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:
     """Milliseconds per learning-phase frame, eager and compiled, in alternating blocks of 100 frames."""
     loops, first_s = {}, {}
     for compile in (False, True):
-        loops[compile] = loop_frames(preset, compile, tmp / f"{slug(preset)}_loop_{compile}", warmup=1000, threads=threads)
+        loops[compile] = loop_frames(preset, compile, tmp / f"{slug(preset)}_loop_{compile}", warmup=1000,
+                                     threads=threads)
         start = time.perf_counter()
         loops[compile](200)  # the compiled trainer compiles its policy and update here
         first_s[compile] = time.perf_counter() - start
@@ -161,9 +162,9 @@ def main() -> None:
                 loops[preset] = time_loops(preset, args.blocks, Path(tmp), args.threads)
                 print(preset, loops[preset], flush=True)
                 gc.collect()
-    write_result(args.result, {"threads": args.threads, "updates_per_round": args.updates,
-                                      "rounds": args.rounds, "presets": figures, "loop_blocks": args.blocks,
-                                      "loop": loops}, script="compiled_update.py")
+    write_result(args.result, {"threads": args.threads, "updates_per_round": args.updates, "rounds": args.rounds,
+                               "presets": figures, "loop_blocks": args.blocks, "loop": loops},
+                 script="compiled_update.py")
 
 
 if __name__ == "__main__":
