@@ -1,10 +1,20 @@
-"""Reproduction sweep: the paper preset (low-dimensional) on four tasks, five seeds, and its report.
+"""Reproduction at a real budget: the paper preset from states on five tasks and the Figure 2 ablations.
 
-One Hydra multirun through the default joblib launcher (jobs sized to the cores), then
-`python -m ddpg_trl.report` over the sweep. The report (report.md and its PNGs) is copied to
-benchmarks/results/reproduction/, and benchmarks/results/reproduction.json gets the Table 1 rows.
+Two Hydra multiruns (the default joblib launcher, jobs sized to the cores) into one sweep,
+`benchmarks/runs/reproduction`: the `paper` preset on cartpole_swingup, cartpole_balance, pendulum_swingup,
+reacher_easy and cheetah_run, and on cartpole_swingup each of the paper's Figure 2 ablations (no target
+network, no batch norm, neither), 5 seeds each. Every run lives in a fixed directory named after its task,
+ablation and seed, with `resume=auto`: running the script again continues each run from its checkpoint, and a
+larger `--frames` trains the same runs further. So the budget can grow over several sessions, every run
+reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the sweep (Table 1 with the
+normalised scores, the ablation curves, the Q-against-return plots) is copied to
+`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table and the frames
+each row's runs have reached (the budget they stand at).
 
-    python benchmarks/reproduction.py [--frames 25000] [--seeds 0 1 2 3 4] [--tasks ...] [--reuse]
+    python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
+    python benchmarks/reproduction.py --frames 300000            # the same runs, further
+    python benchmarks/reproduction.py --report-only              # the report of the runs as they stand
+    python benchmarks/reproduction.py --tasks cartpole_swingup --ablations   # one task, no ablations
 """
 
 from __future__ import annotations
@@ -20,40 +30,74 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-TASKS = ["cartpole_swingup", "pendulum_swingup", "reacher_easy", "cheetah_run"]
+SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
+TASKS = ["cartpole_swingup", "cartpole_balance", "pendulum_swingup", "reacher_easy", "cheetah_run"]
+ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  # conf/ablation
+ABLATION_TASK = "cartpole_swingup"  # the paper's Figure 2 shows its ablations on cartpole too
+
+
+def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int) -> list[list[str]]:
+    """The multirun commands: the preset on every task, then the ablations on ``ABLATION_TASK``."""
+    common = [sys.executable, "-m", "ddpg_trl.train", "-m", f"seed={','.join(map(str, seeds))}",
+              "experiment=paper", f"total_frames={frames}", "logger=none", "progress=false", "threads=1",
+              "resume=auto", f"hydra.sweep.dir={SWEEP.relative_to(REPO)}"]
+    # Named directories, not Hydra's job numbers: adding a task or a seed later must not renumber the runs.
+    commands = [[*common, f"+task={','.join(tasks)}", "hydra.sweep.subdir=${task_name}_seed${seed}"]]
+    if ablations:
+        commands.append([*common, f"+task={ABLATION_TASK}", f"+ablation={','.join(ablations)}",
+                         "hydra.sweep.subdir=${task_name}_${hydra:runtime.choices.ablation}_seed${seed}"])
+    return commands
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=25_000)
+    parser.add_argument("--frames", type=int, default=100_000, help="train every run to this many frames")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--tasks", nargs="+", default=TASKS)
-    parser.add_argument("--reuse", action="store_true", help="resume=auto: finish only the unfinished runs")
+    parser.add_argument("--ablations", nargs="*", default=ABLATIONS, choices=ABLATIONS,
+                        help=f"ablations to run on {ABLATION_TASK} (none: `--ablations` alone)")
+    parser.add_argument("--report-only", action="store_true", help="train nothing; report the runs as they stand")
+    parser.add_argument("--fresh", action="store_true", help="delete the sweep's runs first")
     args = parser.parse_args()
-    sweep = REPO / "benchmarks" / "runs" / "reproduction"
-    if not args.reuse:
-        shutil.rmtree(sweep, ignore_errors=True)
-    cmd = [sys.executable, "-m", "ddpg_trl.train", "-m", f"+task={','.join(args.tasks)}",
-           f"seed={','.join(map(str, args.seeds))}", "experiment=paper", f"total_frames={args.frames}",
-           f"eval_every={max(args.frames // 5, 1)}", f"checkpoint_every={args.frames}", "logger=none",
-           "progress=false", "threads=1", "resume=auto", f"hydra.sweep.dir={sweep}"]
-    start = time.perf_counter()
-    subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
-    wall = time.perf_counter() - start
 
-    from ddpg_trl.report import load_runs, summarise, write_report
+    if args.fresh:
+        shutil.rmtree(SWEEP, ignore_errors=True)
+    SWEEP.mkdir(parents=True, exist_ok=True)
+    commands, failed, wall = sweeps(args.tasks, args.seeds, args.ablations, args.frames), [], 0.0
+    if not args.report_only:
+        start = time.perf_counter()
+        for cmd in commands:
+            with open(SWEEP / "launcher.log", "a") as log:  # the sweep's output, kept beside its runs
+                if subprocess.run(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT).returncode != 0:
+                    failed.append(" ".join(cmd[1:]))  # a failed run must not cost the others their report
+        wall = time.perf_counter() - start
 
-    report = write_report(sweep)
+    from ddpg_trl.report import ReportError, load_runs, summarise, write_report
+
+    for cmd in failed:
+        print(f"a run of this sweep failed (see {SWEEP / 'launcher.log'}): {cmd}", file=sys.stderr)
+    try:
+        report = write_report(SWEEP)
+    except ReportError as err:
+        sys.exit(f"no report: {err}; the sweep's output is in {SWEEP / 'launcher.log'}")
     out = RESULTS / "reproduction"
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     shutil.copy(report, out / "report.md")
     shutil.copytree(report.parent / report.stem, out / report.stem)
-    rows = [{k: row[k] for k in ("task", "setting", "n", "r_av", "ci", "r_best", "random", "margin")}
-            for row in summarise(load_runs(sweep))]
+    keys = ("task", "setting", "n", "frames", "r_av", "ci", "r_best", "random", "margin", "planner",
+            "r_av_normalised", "r_best_normalised", "paper_normalised")
+    runs = load_runs(SWEEP)
+    # "frames": the least and most frames a row's runs have been evaluated at, the budget the row stands at.
+    rows = [{k: row[k] for k in keys} for row in summarise(runs)]
     write_result("reproduction", {"frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
-                                  "sweep_command": " ".join(cmd[1:]), "wall_s": wall, "table": rows,
+                                  "ablations": args.ablations, "ablation_task": ABLATION_TASK,
+                                  "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
+                                  "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
+                                  "runs": len(runs), "table": rows,
                                   "report": "benchmarks/results/reproduction/report.md"})
+    if failed:
+        sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")
 
 
 if __name__ == "__main__":
