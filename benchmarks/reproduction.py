@@ -4,9 +4,9 @@ Two Hydra multiruns (the default joblib launcher, jobs sized to the cores) into 
 `benchmarks/runs/reproduction`: the `paper` preset on cartpole_swingup, cartpole_balance, pendulum_swingup,
 reacher_easy and cheetah_run, and on cartpole_swingup each of the paper's Figure 2 ablations (no target
 network, no batch norm, neither), 5 seeds each. Every run lives in a fixed directory named after its task,
-ablation and seed, with `resume=auto`: running the script again continues each run from its checkpoint, and a
-larger `--frames` trains the same runs further. So the budget can grow over several sessions, every run
-reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the sweep (Table 1 with the
+ablation (`none`: the full method) and seed, with `resume=auto`: running the script again continues each run
+from its checkpoint, and a larger `--frames` trains the same runs further. So the budget can grow over several
+sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the sweep (Table 1 with the
 normalised scores, the ablation curves, the Q-against-return plots) is copied to
 `benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table and the frames
 each row's runs have reached (the budget they stand at).
@@ -32,20 +32,27 @@ from _common import RESULTS, write_result  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
 TASKS = ["cartpole_swingup", "cartpole_balance", "pendulum_swingup", "reacher_easy", "cheetah_run"]
-ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  # conf/ablation
+ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  # conf/ablation, besides none
 ABLATION_TASK = "cartpole_swingup"  # the paper's Figure 2 shows its ablations on cartpole too
 
 
 def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int) -> list[list[str]]:
-    """The multirun commands: the preset on every task, then the ablations on ``ABLATION_TASK``."""
+    """The multirun commands: ``ABLATION_TASK`` with and without each ablation, then the other tasks.
+
+    Seeds vary slowest, so a sweep stopped part-way has the first seeds of every setting. Runs are named
+    ``TASK_ABLATION_seedS`` (``none``: the full method), not by Hydra's job numbers: whatever tasks, seeds
+    and ablations a later call asks for, a run keeps its directory.
+    """
     common = [sys.executable, "-m", "ddpg_trl.train", "-m", f"seed={','.join(map(str, seeds))}",
               "experiment=paper", f"total_frames={frames}", "logger=none", "progress=false", "threads=1",
-              "resume=auto", f"hydra.sweep.dir={SWEEP.relative_to(REPO)}"]
-    # Named directories, not Hydra's job numbers: adding a task or a seed later must not renumber the runs.
-    commands = [[*common, f"+task={','.join(tasks)}", "hydra.sweep.subdir=${task_name}_seed${seed}"]]
-    if ablations:
-        commands.append([*common, f"+task={ABLATION_TASK}", f"+ablation={','.join(ablations)}",
-                         "hydra.sweep.subdir=${task_name}_${hydra:runtime.choices.ablation}_seed${seed}"])
+              "resume=auto", f"hydra.sweep.dir={SWEEP.relative_to(REPO)}",
+              "hydra.sweep.subdir=${task_name}_${hydra:runtime.choices.ablation}_seed${seed}"]
+    others = [t for t in tasks if t != ABLATION_TASK]
+    commands = []
+    if ABLATION_TASK in tasks:
+        commands.append([*common, f"+task={ABLATION_TASK}", f"+ablation={','.join(['none', *ablations])}"])
+    if others:
+        commands.append([*common, f"+task={','.join(others)}", "+ablation=none"])
     return commands
 
 

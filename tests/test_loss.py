@@ -276,6 +276,11 @@ def test_no_target_net_ablation_bootstraps_from_the_online_networks(tmp_path):
     assert torch.allclose(target, expected.squeeze(-1), atol=1e-5)
 
 
+def test_ablation_none_is_the_full_method():
+    # A Figure 2 sweep holds the full method beside the ablations: +ablation=none must change nothing.
+    assert compose_config(["+task=cartpole_swingup", "+ablation=none"]) == compose_config(["+task=cartpole_swingup"])
+
+
 @pytest.mark.parametrize("ablation, batch_norm, targets", [("no_batch_norm", False, True),
                                                            ("no_target_net", True, False),
                                                            ("no_target_net_no_batch_norm", False, False)])
