@@ -306,6 +306,26 @@ def test_planning_leaves_the_evaluated_environment_untouched(name):
         assert reward == twin_reward and np.array_equal(_full_state(env.physics), _full_state(twin.physics))
 
 
+def test_mppi_plans_the_same_on_two_threads():
+    """threads=2 spreads the rollouts over MuJoCo's pool; on the hopper, with contacts, the plans stay those of one
+    thread, so a normaliser does not depend on the threads it was measured with."""
+    from ddpg_trl.baselines.costs import make_cost
+    from ddpg_trl.baselines.planner import MPPIPlanner
+
+    actions = {}
+    for threads in (1, 2):
+        env = suite.load("hopper", "stand", task_kwargs={"random": 3})
+        env.reset()
+        planner = MPPIPlanner(horizon=15, samples=24, threads=threads)
+        planner.reset(env.physics, make_cost("hopper_stand", env.physics), n_substeps=env._n_sub_steps)
+        actions[threads] = []
+        for _ in range(8):
+            actions[threads].append(planner.act(env.physics))
+            env.step(actions[threads][-1])
+    assert np.array_equal(np.array(actions[1]), np.array(actions[2]))
+    assert np.abs(np.diff(actions[1], axis=0)).max() > 0  # the plan moved: the comparison saw planning
+
+
 @pytest.mark.parametrize("name", ["ilqg", "mppi"])
 def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_path, name):
     """100 steps of cartpole_balance from the test episodes' start: the random policy loses the pole."""

@@ -104,9 +104,11 @@ class MPPIPlanner:
         temperature: the softmax temperature, as a fraction of the sampled costs' spread (median - min).
         iterations: sampling rounds per executed step.
         seed: seed of the planner's own noise.
+        threads: threads the rollouts are spread over (MuJoCo's own pool). Each sample is rolled out whole on
+            one thread, so the plans, and the returns, are those of one thread.
 
     Example:
-        >>> planner = MPPIPlanner(horizon=50, samples=256)
+        >>> planner = MPPIPlanner(horizon=50, samples=256, threads=2)
         >>> planner.reset(env.physics, cost, n_substeps=1)   # doctest: +SKIP
         >>> action = planner.act(env.physics)                # doctest: +SKIP
     """
@@ -115,15 +117,21 @@ class MPPIPlanner:
     reads_sensors = True  # its rollouts record them
 
     def __init__(self, horizon: int = 80, samples: int = 256, noise_std: float = 0.3, temperature: float = 0.1,
-                 iterations: int = 1, seed: int = 0) -> None:
+                 iterations: int = 1, seed: int = 0, threads: int = 1) -> None:
+        if threads < 1:
+            raise ValueError(f"planner threads must be at least 1, got {threads}")
+        if threads > 1 and not hasattr(rollout, "Rollout"):
+            raise ValueError(f"threads={threads}: this mujoco ({mujoco.__version__}) has no threaded rollouts "
+                             "(mujoco.rollout.Rollout); use threads=1")
         self.horizon, self.samples, self.noise_std = horizon, samples, noise_std
-        self.temperature, self.iterations = temperature, iterations
+        self.temperature, self.iterations, self.threads = temperature, iterations, threads
         self.rng = np.random.default_rng(seed)
+        self.pool = rollout.Rollout(nthread=threads) if threads > 1 else None
 
     def reset(self, physics, cost, n_substeps: int) -> None:
         """Start an episode: copy the model (the planner's own), take this episode's cost."""
         self.model = copy.copy(physics.model.ptr)
-        self.data = mujoco.MjData(self.model)
+        self.data = [mujoco.MjData(self.model) for _ in range(self.threads)]  # one scratch data per thread
         self.n_substeps, self.cost = n_substeps, cost
         self.dynamics = MujocoDynamics(self.model, n_substeps)  # for the state layout and control range
         low, high = self.dynamics.control_low, self.dynamics.control_high
@@ -143,7 +151,10 @@ class MPPIPlanner:
                                  self.dynamics.control_high)
             candidates[0] = self.controls  # the current plan is always among the candidates
             per_substep = np.repeat(candidates, self.n_substeps, axis=1)
-            states, sensors = rollout.rollout(self.model, self.data, state[None], per_substep)
+            if self.pool is None:
+                states, sensors = rollout.rollout(self.model, self.data[0], state[None], per_substep)
+            else:
+                states, sensors = self.pool.rollout(self.model, self.data, state[None], per_substep)
             # The state after each control step; the layout is [time, qpos, qvel, act, ...].
             after = states[:, self.n_substeps - 1::self.n_substeps, 1:1 + nx]
             before = np.concatenate([np.broadcast_to(x0, (self.samples, 1, nx)), after[:, :-1]], axis=1)
