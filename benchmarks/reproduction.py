@@ -7,13 +7,13 @@ network, no batch norm, neither), 5 seeds each. Every run lives in a fixed direc
 ablation (`none`: the full method) and seed, with `resume=auto`: running the script again continues each run
 from its checkpoint, and a larger `--frames` trains the same runs further. So the budget can grow over several
 sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the sweep (Table 1 with the
-normalised scores, the ablation curves, the Q-against-return plots) is copied to
-`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table and the frames
-each row's runs have reached (the budget they stand at).
+normalised scores, the ablation curves, the Q-against-return plots), with every run as it stood at `--frames`
+and the runs not yet there left out and listed, is copied to `benchmarks/results/reproduction/`, and
+`benchmarks/results/reproduction.json` gets the table and the runs left out.
 
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
-    python benchmarks/reproduction.py --report-only              # the report of the runs as they stand
+    python benchmarks/reproduction.py --frames 100000 --report-only   # the report at 100k of the runs there
     python benchmarks/reproduction.py --tasks cartpole_swingup --ablations   # one task, no ablations
 """
 
@@ -63,7 +63,8 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=TASKS)
     parser.add_argument("--ablations", nargs="*", default=ABLATIONS, choices=ABLATIONS,
                         help=f"ablations to run on {ABLATION_TASK} (none: `--ablations` alone)")
-    parser.add_argument("--report-only", action="store_true", help="train nothing; report the runs as they stand")
+    parser.add_argument("--report-only", action="store_true",
+                        help="train nothing; report the runs that have reached --frames")
     parser.add_argument("--fresh", action="store_true", help="delete the sweep's runs first")
     args = parser.parse_args()
 
@@ -83,8 +84,8 @@ def main() -> None:
 
     for cmd in failed:
         print(f"a run of this sweep failed (see {SWEEP / 'launcher.log'}): {cmd}", file=sys.stderr)
-    try:
-        report = write_report(SWEEP)
+    try:  # at one budget: runs not yet evaluated at --frames are left out of the table, and listed
+        report = write_report(SWEEP, frames=args.frames)
     except ReportError as err:
         sys.exit(f"no report: {err}; the sweep's output is in {SWEEP / 'launcher.log'}")
     out = RESULTS / "reproduction"
@@ -94,14 +95,14 @@ def main() -> None:
     shutil.copytree(report.parent / report.stem, out / report.stem)
     keys = ("task", "setting", "n", "frames", "r_av", "ci", "r_best", "random", "margin", "planner",
             "r_av_normalised", "r_best_normalised", "paper_normalised")
-    runs = load_runs(SWEEP)
-    # "frames": the least and most frames a row's runs have been evaluated at, the budget the row stands at.
+    short: list[str] = []
+    runs = load_runs(SWEEP, short, frames=args.frames)
     rows = [{k: row[k] for k in keys} for row in summarise(runs)]
     write_result("reproduction", {"frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
                                   "ablations": args.ablations, "ablation_task": ABLATION_TASK,
                                   "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
                                   "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
-                                  "runs": len(runs), "table": rows,
+                                  "runs": len(runs), "left_out": short, "table": rows,
                                   "report": "benchmarks/results/reproduction/report.md"})
     if failed:
         sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")

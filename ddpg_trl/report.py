@@ -111,13 +111,17 @@ class Run:
 # ---------------------------------------------------------------------------------------------- loading
 
 
-def load_runs(sweep_dir: str | Path, skipped: list[str] | None = None) -> list[Run]:
+def load_runs(sweep_dir: str | Path, skipped: list[str] | None = None, frames: int | None = None) -> list[Run]:
     """Read every run under ``sweep_dir`` (each directory holding a ``metrics.jsonl``, at any depth).
 
     Args:
         sweep_dir: the sweep directory (``hydra.sweep.dir``), or any directory above runs.
         skipped: if given, gets one ``"path: reason"`` line per run directory that could not be read
-            (no ``config.yaml``, no evaluation yet, unreadable JSON).
+            (no ``config.yaml``, no evaluation yet, unreadable JSON, short of ``frames``).
+        frames: read each run as it stood at this many frames: its evaluations up to there, the last of them
+            its final score, the Q estimates of that evaluation. A run not yet evaluated at ``frames`` or
+            later is skipped, so that a sweep still running compares its runs at one budget. ``None``: as
+            they stand.
 
     Returns:
         The runs, sorted by task, setting (ablation "none" first), seed and path.
@@ -136,17 +140,19 @@ def load_runs(sweep_dir: str | Path, skipped: list[str] | None = None) -> list[R
     runs = []
     for metrics in sorted(root.rglob("metrics.jsonl")):
         try:
-            runs.append(_load_run(metrics.parent, _relative(metrics.parent, root)))
+            runs.append(_load_run(metrics.parent, _relative(metrics.parent, root), frames))
         except ReportError as err:
             if skipped is not None:
                 skipped.append(f"{_relative(metrics.parent, root)}: {err}")
+    if not runs and frames is not None:
+        raise ReportError(f"no run under {str(root)!r} has been evaluated at {frames} frames or later")
     if not runs:
         raise ReportError(f"no runs under {str(root)!r}: no directory there holds a readable metrics.jsonl "
                           "with an evaluation (make a sweep with python -m ddpg_trl.train -m ...)")
     return sorted(runs, key=lambda r: (r.task, _setting_key(r), r.seed, str(r.path)))
 
 
-def _load_run(run_dir: Path, name: str) -> Run:
+def _load_run(run_dir: Path, name: str, frames: int | None = None) -> Run:
     cfg = _read_config(run_dir / "config.yaml")
     try:
         evals = [row for row in read_metrics(run_dir) if "eval/return_mean" in row]
@@ -154,13 +160,17 @@ def _load_run(run_dir: Path, name: str) -> Run:
         raise ReportError(f"unreadable metrics.jsonl: {err}") from err
     if not evals:
         raise ReportError("no evaluation in metrics.jsonl yet")
+    if frames is not None:
+        if evals[-1]["frames"] < frames:
+            raise ReportError(f"evaluated to {int(evals[-1]['frames'])} frames, short of the report's {frames}")
+        evals = [row for row in evals if row["frames"] <= frames]
     try:
         preset, obs, ablation = _setting_choices(run_dir, cfg)
         return Run(path=run_dir, name=name, task=str(cfg["task_name"]), preset=preset, obs=obs, ablation=ablation,
                    seed=int(cfg.get("seed", 0)), gamma=float((cfg.get("loss") or {}).get("gamma", "nan")),
                    frames=[int(r["frames"]) for r in evals],
                    returns=[float(r["eval/return_mean"]) for r in evals],
-                   calibration=_last_calibration(run_dir / "q_calibration.jsonl"),
+                   calibration=_last_calibration(run_dir / "q_calibration.jsonl", evals[-1]["frames"]),
                    versions=[entry["versions"] for entry in read_versions(run_dir)],
                    components=_chosen_components(run_dir))
     except (KeyError, TypeError, ValueError, AttributeError) as err:
@@ -194,13 +204,16 @@ def _setting_choices(run_dir: Path, cfg: dict) -> tuple[str, str, str]:
             str(choices.get("ablation") or cfg.get("ablation", NO_ABLATION)))
 
 
-def _last_calibration(path: Path) -> tuple[list[float], list[float]] | None:
-    """The pairs of the last complete line of ``q_calibration.jsonl``; ``None`` for runs without one."""
+def _last_calibration(path: Path, frames: float) -> tuple[list[float], list[float]] | None:
+    """The pairs of the last complete line of ``q_calibration.jsonl`` up to ``frames`` (the run's last
+    evaluation read); ``None`` for runs without one."""
     if not path.is_file():
         return None
     for line in reversed(path.read_text().splitlines()):
         try:
             row = json.loads(line)
+            if row.get("frames", frames) > frames:  # an evaluation past the report's budget
+                continue
             return [float(v) for v in row["q"]], [float(v) for v in row["return"]]
         except (ValueError, KeyError, TypeError):
             continue  # blank or half-written line
@@ -608,13 +621,15 @@ def _slug(name: str) -> str:
 # ---------------------------------------------------------------------------------------------- entry
 
 
-def write_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
+def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: int | None = None) -> Path:
     """Write the sweep's Markdown report and its PNG figures; return the report's path.
 
     Args:
         sweep_dir: the sweep directory (``hydra.sweep.dir``); runs are found below it at any depth.
         out: the report file; default ``SWEEP_DIR/report.md``. The figures go to the folder beside it
             named after it without the suffix (``SWEEP_DIR/report/``).
+        frames: report the runs as they stood at this many frames, leaving out those not evaluated there yet
+            (see :func:`load_runs`); ``None``: as they stand.
 
     Raises:
         ReportError: ``sweep_dir`` is missing or holds no run.
@@ -625,13 +640,14 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
     """
     sweep_dir = Path(sweep_dir)
     skipped: list[str] = []
-    runs = load_runs(sweep_dir, skipped)
+    runs = load_runs(sweep_dir, skipped, frames)
     report = Path(out) if out is not None else sweep_dir / "report.md"
     figures = report.with_suffix("") if report.suffix else report.with_name(report.name + "_figures")
     rows = summarise(runs)
+    budget = "" if frames is None else f", each as it stood at {frames} frames"
     sections = [
         f"# Sweep report: {sweep_dir.resolve().name}",
-        f"{len(runs)} runs; tasks: {', '.join(sorted({r.task for r in runs}))}.",
+        f"{len(runs)} runs{budget}; tasks: {', '.join(sorted({r.task for r in runs}))}.",
         _section_scores(rows),
         _section_curves(runs, figures, report),
         _section_calibration(runs, figures, report),
@@ -646,7 +662,7 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: ``python -m ddpg_trl.report SWEEP_DIR [--out FILE]``.
+    """Console entry point: ``python -m ddpg_trl.report SWEEP_DIR [--out FILE] [--frames N]``.
 
     Bad input (no such directory, no runs in it, an unwritable ``--out``) ends with one ``error: ...``
     line and exit status 1.
@@ -661,9 +677,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m ddpg_trl.report", description=__doc__.splitlines()[0])
     parser.add_argument("sweep_dir", metavar="SWEEP_DIR", help="a sweep directory (hydra.sweep.dir)")
     parser.add_argument("--out", metavar="FILE", help="the report file (default SWEEP_DIR/report.md)")
+    parser.add_argument("--frames", metavar="N", type=int,
+                        help="each run as it stood at N frames; runs not evaluated at N yet are left out")
     args = parser.parse_args(argv)
+    if args.frames is not None and args.frames <= 0:
+        sys.exit(f"error: --frames must be positive, got {args.frames}")
     try:
-        print(write_report(args.sweep_dir, args.out))
+        print(write_report(args.sweep_dir, args.out, args.frames))
     except (ReportError, OSError) as err:
         sys.exit(f"error: {err}")
 

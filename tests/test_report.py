@@ -161,6 +161,41 @@ def test_old_runs_without_calibration_or_preset_are_reported(sweep, tmp_path):
     assert "`stray: no config.yaml`" in text
 
 
+def test_a_report_at_a_budget_reads_each_run_as_it_stood_and_leaves_out_runs_short_of_it(sweep, tmp_path):
+    """A sweep still running: a copy of a seed whose metrics stop at 200 frames, as if it were still training."""
+    view = tmp_path / "sweep"
+    shutil.copytree(sweep, view, ignore=shutil.ignore_patterns("report*"))
+    behind = view / "pendulum_seed1_1"
+    for name in ("metrics.jsonl", "q_calibration.jsonl"):
+        lines = (behind / name).read_text().splitlines()
+        (behind / name).write_text("".join(f"{line}\n" for line in lines if json.loads(line)["frames"] <= 200))
+
+    text = write_report(view, out=tmp_path / "at300.md", frames=300).read_text()
+    assert "3 runs" not in text and "2 runs, each as it stood at 300 frames" in text
+    assert _table_row(text, "pendulum", "paper / state")[2] == "1"  # the seed still at 200 is not averaged in
+    assert "`pendulum_seed1_1: evaluated to 200 frames, short of the report's 300`" in text
+
+    at200 = load_runs(view, frames=200)
+    assert len(at200) == 3 and all(run.frames[-1] == 200 for run in at200)
+    for run in at200:  # the final score and the Q estimates are those of the 200-frame evaluation
+        rows = [json.loads(line) for line in (run.path / "metrics.jsonl").read_text().splitlines()]
+        assert run.final == next(r["eval/return_mean"] for r in rows if r["frames"] == 200 and "eval/return_mean" in r)
+        calibration = [json.loads(line) for line in (run.path / "q_calibration.jsonl").read_text().splitlines()]
+        assert run.calibration[0] == next(c["q"] for c in calibration if c["frames"] == 200)
+    assert _table_row(write_report(view, out=tmp_path / "at200.md", frames=200).read_text(),
+                      "pendulum", "paper / state")[3] == "200"
+
+
+@pytest.mark.parametrize("frames", ["400", "0"])
+def test_a_budget_no_run_has_reached_or_below_one_gives_one_error_line(sweep, tmp_path, frames):
+    proc = run_module("ddpg_trl.report", str(sweep), "--out", str(tmp_path / "r.md"), "--frames", frames,
+                      cwd=tmp_path)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and frames in lines[0], proc.stderr
+    assert not (tmp_path / "r.md").exists()
+
+
 @pytest.mark.parametrize("which", ["missing", "empty"])
 def test_bad_sweep_dir_gives_one_error_line(tmp_path, which):
     target = tmp_path / which
