@@ -6,10 +6,11 @@ reacher_easy and cheetah_run, and on cartpole_swingup each of the paper's Figure
 network, no batch norm, neither), 5 seeds each. Every run lives in a fixed directory named after its task,
 ablation (`none`: the full method) and seed, with `resume=auto`: running the script again continues each run
 from its checkpoint, and a larger `--frames` trains the same runs further. So the budget can grow over several
-sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the sweep (Table 1 with the
-normalised scores, the ablation curves, the Q-against-return plots), with every run as it stood at `--frames`
-and the runs not yet there left out and listed, is copied to `benchmarks/results/reproduction/`, and
-`benchmarks/results/reproduction.json` gets the table and the runs left out.
+sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the
+sweep (Table 1 with the normalised scores, the ablation curves, the Q-against-return plots), with every run as
+it stood at `--frames` and the runs not yet there left out and listed, is copied to
+`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table and the runs left
+out.
 
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
