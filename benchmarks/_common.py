@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import itertools
 import json
 import os
 import platform
@@ -71,3 +72,15 @@ def train_until(run_dir: Path, command: list[str], frames: int, label: str, cwd:
     proc = subprocess.run(command, cwd=cwd, capture_output=True, text=True)
     if proc.returncode != 0:
         print(f"{label} failed:\n{proc.stderr[-3000:]}", file=sys.stderr)
+
+
+def mann_whitney_p(a: list[float], b: list[float]) -> float:
+    """Exact two-sided Mann-Whitney p of samples ``a`` and ``b`` (ties count half), over every split of the pool."""
+    def u(x, y):
+        return sum((xi > yi) + 0.5 * (xi == yi) for xi in x for yi in y)
+
+    pool, centre = a + b, len(a) * len(b) / 2
+    seen = abs(u(a, b) - centre)
+    splits = [u([pool[i] for i in idx], [pool[i] for i in range(len(pool)) if i not in idx])
+              for idx in itertools.combinations(range(len(pool)), len(a))]
+    return sum(abs(x - centre) >= seen - 1e-9 for x in splits) / len(splits)

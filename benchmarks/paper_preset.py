@@ -27,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, rows_of, train_until, write_result  # noqa: E402
+from _common import RESULTS, mann_whitney_p, rows_of, train_until, write_result  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -149,18 +149,6 @@ def goals(task: str, summary: dict) -> dict:
     if {"preset", "reference"} <= set(summary["impls"]):
         result["agreement"] = agreement(*(summary["impls"][k] for k in ("preset", "reference")))
     return result
-
-
-def mann_whitney_p(a: list[float], b: list[float]) -> float:
-    """Exact two-sided Mann-Whitney p of samples ``a`` and ``b`` (ties count half), over every split of the pool."""
-    def u(x, y):
-        return sum((xi > yi) + 0.5 * (xi == yi) for xi in x for yi in y)
-
-    pool, centre = a + b, len(a) * len(b) / 2
-    seen = abs(u(a, b) - centre)
-    splits = [u([pool[i] for i in idx], [pool[i] for i in range(len(pool)) if i not in idx])
-              for idx in itertools.combinations(range(len(pool)), len(a))]
-    return sum(abs(x - centre) >= seen - 1e-9 for x in splits) / len(splits)
 
 
 def curve_means(summary: dict, ends=(150_000, 200_000, 300_000)) -> dict:

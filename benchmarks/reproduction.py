@@ -9,8 +9,8 @@ from its checkpoint, and a larger `--frames` trains the same runs further. So th
 sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the
 sweep (Table 1 with the normalised scores, the ablation curves, the Q-against-return plots), with every run as
 it stood at `--frames` and the runs not yet there left out and listed, is copied to
-`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table and the runs left
-out.
+`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table, the runs left
+out, and for the ablations each run's mean eval return over its curve with rank tests against the full method.
 
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
@@ -22,19 +22,21 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, write_result  # noqa: E402
+from _common import RESULTS, mann_whitney_p, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
 TASKS = ["cartpole_swingup", "cartpole_balance", "pendulum_swingup", "reacher_easy", "cheetah_run"]
 ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  # conf/ablation, besides none
 ABLATION_TASK = "cartpole_swingup"  # the paper's Figure 2 shows its ablations on cartpole too
+FIRST_EVAL = 10_000  # whole-curve means start at the first evaluation after frame 0
 
 
 def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int) -> list[list[str]]:
@@ -55,6 +57,27 @@ def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int
     if others:
         commands.append([*common, f"+task={','.join(others)}", "+ablation=none"])
     return commands
+
+
+def ablation_curves(runs: list, frames: int) -> dict:
+    """For each ablation: every run's mean eval return over its evaluations from 10k to ``frames`` (one
+    evaluation's return swings by hundreds, a whole curve much less) and its final return, their medians, and
+    the exact two-sided Mann-Whitney p of each against the full method's ("none")."""
+    means: dict[str, list[float]] = {}
+    finals: dict[str, list[float]] = {}
+    for run in runs:
+        if run.task == ABLATION_TASK:
+            curve = [r for f, r in zip(run.frames, run.returns) if FIRST_EVAL <= f <= frames]
+            means.setdefault(run.ablation, []).append(round(statistics.mean(curve), 1))
+            finals.setdefault(run.ablation, []).append(round(run.final, 1))
+    out = {}
+    for name in means:
+        out[name] = {"run_means": means[name], "median_mean": round(statistics.median(means[name]), 1),
+                     "finals": finals[name], "median_final": round(statistics.median(finals[name]), 1)}
+        if name != "none" and "none" in means:
+            out[name]["p_vs_none"] = {"means": round(mann_whitney_p(means[name], means["none"]), 3),
+                                      "finals": round(mann_whitney_p(finals[name], finals["none"]), 3)}
+    return out
 
 
 def main() -> None:
@@ -104,6 +127,8 @@ def main() -> None:
                                   "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
                                   "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
                                   "runs": len(runs), "left_out": short, "table": rows,
+                                  f"ablation_curve_means_10k_{args.frames // 1000}k":
+                                      ablation_curves(runs, args.frames),
                                   "report": "benchmarks/results/reproduction/report.md"})
     if failed:
         sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")
