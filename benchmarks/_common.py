@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime
-import itertools
 import json
 import os
 import platform
@@ -75,12 +74,8 @@ def train_until(run_dir: Path, command: list[str], frames: int, label: str, cwd:
 
 
 def mann_whitney_p(a: list[float], b: list[float]) -> float:
-    """Exact two-sided Mann-Whitney p of samples ``a`` and ``b`` (ties count half), over every split of the pool."""
-    def u(x, y):
-        return sum((xi > yi) + 0.5 * (xi == yi) for xi in x for yi in y)
+    """Exact two-sided Mann-Whitney p of samples ``a`` and ``b`` (``ddpg_trl.report.rank_test_p``; imported
+    here on first use, so that a benchmark sets up its environment before ddpg_trl loads)."""
+    from ddpg_trl.report import rank_test_p
 
-    pool, centre = a + b, len(a) * len(b) / 2
-    seen = abs(u(a, b) - centre)
-    splits = [u([pool[i] for i in idx], [pool[i] for i in range(len(pool)) if i not in idx])
-              for idx in itertools.combinations(range(len(pool)), len(a))]
-    return sum(abs(x - centre) >= seen - 1e-9 for x in splits) / len(splits)
+    return rank_test_p(a, b)

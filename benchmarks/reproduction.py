@@ -36,7 +36,6 @@ SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
 TASKS = ["cartpole_swingup", "cartpole_balance", "pendulum_swingup", "reacher_easy", "cheetah_run"]
 ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  # conf/ablation, besides none
 ABLATION_TASK = "cartpole_swingup"  # the paper's Figure 2 shows its ablations on cartpole too
-FIRST_EVAL = 10_000  # whole-curve means start at the first evaluation after frame 0
 
 
 def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int) -> list[list[str]]:
@@ -59,16 +58,15 @@ def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int
     return commands
 
 
-def ablation_curves(runs: list, frames: int) -> dict:
-    """For each ablation: every run's mean eval return over its evaluations from 10k to ``frames`` (one
+def ablation_curves(runs: list) -> dict:
+    """For each ablation: every run's mean eval return over its evaluations after frame 0 (one
     evaluation's return swings by hundreds, a whole curve much less) and its final return, their medians, and
     the exact two-sided Mann-Whitney p of each against the full method's ("none")."""
     means: dict[str, list[float]] = {}
     finals: dict[str, list[float]] = {}
     for run in runs:
         if run.task == ABLATION_TASK:
-            curve = [r for f, r in zip(run.frames, run.returns) if FIRST_EVAL <= f <= frames]
-            means.setdefault(run.ablation, []).append(round(statistics.mean(curve), 1))
+            means.setdefault(run.ablation, []).append(round(run.curve_mean, 1))  # evaluations from 10k to frames
             finals.setdefault(run.ablation, []).append(round(run.final, 1))
     out = {}
     for name in means:
@@ -128,7 +126,7 @@ def main() -> None:
                                   "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
                                   "runs": len(runs), "left_out": short, "table": rows,
                                   f"ablation_curve_means_10k_{args.frames // 1000}k":
-                                      ablation_curves(runs, args.frames),
+                                      ablation_curves(runs),
                                   "report": "benchmarks/results/reproduction/report.md"})
     if failed:
         sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")

@@ -51,7 +51,11 @@ CALIBRATION_NOTE = ("As the paper's Figure 3: the critic's Q(s_t, a_t) against t
                     "`q_calibration.jsonl`, pooled over seeds. Points on the dashed y = x line are estimated "
                     "exactly.")
 ABLATIONS_NOTE = ("Final scores of each ablation beside the full method (\"none\") of the same preset and "
-                  "observations; \"vs none\" is R_av minus that row's R_av.")
+                  "observations; \"vs none\" is R_av minus that row's R_av. A run's curve mean is its mean eval "
+                  "return over all its evaluations after frame 0: one evaluation's return can swing by hundreds "
+                  "from the next, a whole curve much less. p is the exact two-sided Mann-Whitney (rank-sum) test "
+                  "of the row's runs against the full method's, on the final scores and on the curve means; with "
+                  "5 seeds against 5, p cannot go below 0.008.")
 
 
 class ReportError(Exception):
@@ -106,6 +110,12 @@ class Run:
     def final(self) -> float:
         """The final score: the last evaluation's ``eval/return_mean``."""
         return self.returns[-1]
+
+    @property
+    def curve_mean(self) -> float:
+        """The mean eval return over the run's evaluations after frame 0 (its final score if it has no other)."""
+        later = [r for f, r in zip(self.frames, self.returns) if f > 0]
+        return float(np.mean(later)) if later else self.final
 
 
 # ---------------------------------------------------------------------------------------------- loading
@@ -279,6 +289,46 @@ def bootstrap_ci(values: Sequence[float], resamples: int = RESAMPLES, level: flo
     tail = 100 * (1 - level) / 2
     low, high = np.percentile(means, [tail, 100 - tail])
     return float(low), float(high)
+
+
+def rank_test_p(a: Sequence[float], b: Sequence[float]) -> float:
+    """Exact two-sided Mann-Whitney (rank-sum) p-value of samples ``a`` and ``b``, ties given their mean rank.
+
+    Every way of splitting the pooled values into groups of ``len(a)`` and ``len(b)`` is equally likely under
+    the null hypothesis; p is the fraction of splits whose rank sum lies at least as far from its mean as
+    ``a``'s does. The splits are counted by rank sum, not listed, so large samples cost little.
+
+    Args:
+        a, b: the two samples (e.g. each seed's final score under two settings), neither empty.
+
+    Returns:
+        The p-value, in (0, 1].
+
+    Example:
+        >>> rank_test_p([1, 2, 3], [4, 5, 6])  # 2 of the 20 splits are as extreme
+        0.1
+    """
+    a, b = list(a), list(b)
+    if not a or not b:
+        raise ValueError("the rank test needs two non-empty samples")
+    pool = np.asarray(a + b, dtype=float)
+    order = np.argsort(pool, kind="stable")
+    ranks = np.empty(len(pool))
+    ranks[order] = np.arange(1, len(pool) + 1)
+    for value in np.unique(pool):  # tied values share their mean rank
+        ranks[pool == value] = ranks[pool == value].mean()
+    doubled = np.rint(2 * ranks).astype(int)  # mean ranks are multiples of 1/2: count in integers
+    total, n = int(doubled.sum()), len(a)
+    # counts[k][s]: the subsets of k pooled values whose doubled ranks add up to s.
+    counts = np.zeros((n + 1, total + 1), dtype=object)
+    counts[0][0] = 1
+    for r in doubled:
+        counts[1:, r:] = counts[1:, r:] + counts[:-1, :total + 1 - r]
+    sums = np.arange(total + 1)
+    centre = n * total / len(pool)
+    observed = abs(int(doubled[:n].sum()) - centre)
+    extreme = counts[n][np.abs(sums - centre) >= observed - 1e-9].sum()
+    return float(extreme / counts[n].sum())
 
 
 def summarise(runs: Iterable[Run]) -> list[dict]:
@@ -554,13 +604,14 @@ def _section_calibration(runs: list[Run], figures: Path, report: Path) -> str:
 
 
 def _section_ablations(runs: list[Run], rows: list[dict], figures: Path, report: Path) -> str:
-    """Per task with ablation runs: their final scores beside "none", and their curves (the paper's Figure 2)."""
+    """Per task with ablation runs: their final scores and curve means beside "none", with rank tests, and their
+    curves (the paper's Figure 2)."""
     parts = ["## Ablations", ABLATIONS_NOTE]
     for task, task_runs in _groups(runs, lambda r: r.task).items():
         if all(r.ablation == NO_ABLATION for r in task_runs):
             continue
         task_rows = [r for r in rows if r["task"] == task]
-        parts += [f"### {task}", _ablation_table(task_rows)]
+        parts += [f"### {task}", _ablation_table(task_rows, task_runs)]
         png = plot_curves(_ablation_groups(task_runs), figures / f"ablations_{_slug(task)}.png",
                           f"{task}: ablations")
         parts.append(_image(png, report, f"{task} ablation curves"))
@@ -575,15 +626,24 @@ def _ablation_groups(task_runs: list[Run]) -> dict[str, list[Run]]:
     return _groups([r for r in task_runs if (r.preset, r.obs) in ablated], label)
 
 
-def _ablation_table(task_rows: list[dict]) -> str:
-    full = {(r["preset"], r["obs"]): r["r_av"] for r in task_rows if r["ablation"] == NO_ABLATION}
+def _ablation_table(task_rows: list[dict], task_runs: list[Run]) -> str:
+    by_setting = _groups(task_runs, lambda r: r.setting)
+    full = {(r["preset"], r["obs"]): r for r in task_rows if r["ablation"] == NO_ABLATION}
     table = []
     for r in task_rows:
-        reference = full.get((r["preset"], r["obs"]))
-        delta = None if reference is None else r["r_av"] - reference
+        group, reference = by_setting[r["setting"]], full.get((r["preset"], r["obs"]))
+        means = [run.curve_mean for run in group]
+        delta, p_final, p_curve = None, "", ""
+        if reference is not None and r["ablation"] != NO_ABLATION:
+            ref_group = by_setting[reference["setting"]]
+            delta = r["r_av"] - reference["r_av"]
+            p_final = _fmt(rank_test_p([x.final for x in group], [x.final for x in ref_group]), 3)
+            p_curve = _fmt(rank_test_p(means, [x.curve_mean for x in ref_group]), 3)
         table.append([f"{r['preset']} / {r['obs']}", r["ablation"], str(r["n"]), _fmt(r["r_av"]),
-                      f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", "" if r["ablation"] == NO_ABLATION else _fmt(delta)])
-    return _table(["preset / obs", "ablation", "seeds (n)", "R_av", "95% CI", "vs none"], table)
+                      f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", "" if r["ablation"] == NO_ABLATION else _fmt(delta),
+                      p_final, _fmt(float(np.median(means))), p_curve])
+    return _table(["preset / obs", "ablation", "seeds (n)", "R_av", "95% CI", "vs none", "p (finals)",
+                   "median curve mean", "p (curve means)"], table)
 
 
 def _section_runs(runs: list[Run], skipped: list[str]) -> str:

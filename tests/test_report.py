@@ -1,6 +1,8 @@
 """`python -m ddpg_trl.report SWEEP_DIR` on a real tiny sweep: two seeds of pendulum plus one ablation run."""
 
+import itertools
 import json
+import math
 import shutil
 import statistics
 
@@ -8,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ddpg_trl.report import bootstrap_ci, load_runs, summarise, write_report
+from ddpg_trl.report import bootstrap_ci, load_runs, rank_test_p, summarise, write_report
 from tests.conftest import TINY, run_module
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -47,16 +49,21 @@ def _report_cli(sweep_dir):
     return path.resolve()
 
 
-def _final_scores(sweep_dir, ablation):
-    """Each run's last eval/return_mean, read straight from its files."""
-    finals = []
+def _eval_curves(sweep_dir, ablation):
+    """Each run's (frames, eval/return_mean) pairs, read straight from its files."""
+    curves = []
     for metrics in sorted(sweep_dir.glob("*/metrics.jsonl")):
         choices = yaml.safe_load((metrics.parent / ".hydra" / "hydra.yaml").read_text())["hydra"]["runtime"]["choices"]
         if (choices.get("ablation") or "none") != ablation:
             continue
         rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
-        finals.append([r["eval/return_mean"] for r in rows if "eval/return_mean" in r][-1])
-    return finals
+        curves.append([(r["frames"], r["eval/return_mean"]) for r in rows if "eval/return_mean" in r])
+    return curves
+
+
+def _final_scores(sweep_dir, ablation):
+    """Each run's last eval/return_mean."""
+    return [curve[-1][1] for curve in _eval_curves(sweep_dir, ablation)]
 
 
 def _table_row(text, task, setting):
@@ -127,6 +134,57 @@ def test_ablation_section_compares_with_the_full_method(report):
     section = text.split("## Ablations", 1)[1].split("\n## ", 1)[0]
     assert "no_batch_norm" in section and "| paper / state | none | 2 |" in section
     assert "vs none" in section
+
+
+def test_ablation_table_tests_each_ablation_against_the_full_method(sweep, report):
+    """Beside R_av: the median of the runs' curve means (every evaluation after frame 0) and the rank test's p
+    against the full method. One ablation run against two full-method runs: of the three equally likely splits,
+    two are as extreme as a value outside the other two (p = 2/3), all three as one between them (p = 1)."""
+    section = report[0].read_text().split("## Ablations", 1)[1].split("\n## ", 1)[0]
+    def cells(line):
+        return [c.strip() for c in line.strip("|").split("|")]
+
+    header = cells(next(line for line in section.splitlines() if line.startswith("| preset / obs")))
+    rows = {row[1]: dict(zip(header, row)) for row in map(cells, section.splitlines())
+            if row[0] == "paper / state"}
+    curve_means = {name: [statistics.mean(r for f, r in curve if f > 0) for curve in _eval_curves(sweep, name)]
+                   for name in ("none", "no_batch_norm")}
+    assert len(curve_means["none"]) == 2 and len(curve_means["no_batch_norm"]) == 1
+    for name, means in curve_means.items():
+        assert rows[name]["median curve mean"] == f"{statistics.median(means):.1f}"
+    assert rows["none"]["p (finals)"] == rows["none"]["p (curve means)"] == ""  # the full method is the reference
+
+    def expected(one, two):
+        return "1.000" if min(two) < one < max(two) else "0.667"
+
+    finals = {name: _final_scores(sweep, name) for name in ("none", "no_batch_norm")}
+    assert rows["no_batch_norm"]["p (finals)"] == expected(finals["no_batch_norm"][0], finals["none"])
+    assert rows["no_batch_norm"]["p (curve means)"] == expected(curve_means["no_batch_norm"][0], curve_means["none"])
+
+
+def _enumerated_p(a, b):
+    """The rank test by listing every split of the pool: U counts the pairs a wins, ties as half."""
+    def u(x, y):
+        return sum((xi > yi) + 0.5 * (xi == yi) for xi in x for yi in y)
+
+    pool, centre = list(a) + list(b), len(a) * len(b) / 2
+    seen = abs(u(a, b) - centre)
+    splits = [abs(u([pool[i] for i in idx], [pool[i] for i in range(len(pool)) if i not in idx]) - centre)
+              for idx in itertools.combinations(range(len(pool)), len(a))]
+    return sum(s >= seen - 1e-9 for s in splits) / len(splits)
+
+
+def test_rank_test_p_is_the_exact_mann_whitney_test():
+    """Fully separated samples of 3 and 3: 2 of the 20 splits are as extreme (p = 0.1); identical samples: 1;
+    ties and unequal sizes as listing every split gives; 10 against 10 in a moment (2 of 184,756 splits)."""
+    assert rank_test_p([1, 2, 3], [4, 5, 6]) == pytest.approx(0.1)
+    assert rank_test_p([4, 5, 6], [1, 2, 3]) == pytest.approx(0.1)
+    assert rank_test_p([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
+    for a, b in [([2, 2, 3], [2, 4, 5, 5]), ([1.5, 7], [1.5, 1.5, 3]), ([0, 0, 0, 1], [1, 1]), ([3], [1, 2, 3])]:
+        assert rank_test_p(a, b) == pytest.approx(_enumerated_p(a, b)), (a, b)
+    assert rank_test_p(range(10), range(10, 20)) == pytest.approx(2 / math.comb(20, 10))
+    with pytest.raises(ValueError):
+        rank_test_p([], [1.0])
 
 
 def test_library_functions_agree_with_the_report(sweep, report):
