@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, mann_whitney_p, write_result  # noqa: E402
+from _common import RESULTS, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
@@ -58,24 +57,11 @@ def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int
     return commands
 
 
-def ablation_curves(runs: list) -> dict:
-    """For each ablation: every run's mean eval return over its evaluations after frame 0 (one
-    evaluation's return swings by hundreds, a whole curve much less) and its final return, their medians, and
-    the exact two-sided Mann-Whitney p of each against the full method's ("none")."""
-    means: dict[str, list[float]] = {}
-    finals: dict[str, list[float]] = {}
-    for run in runs:
-        if run.task == ABLATION_TASK:
-            means.setdefault(run.ablation, []).append(round(run.curve_mean, 1))  # evaluations from 10k to frames
-            finals.setdefault(run.ablation, []).append(round(run.final, 1))
-    out = {}
-    for name in means:
-        out[name] = {"run_means": means[name], "median_mean": round(statistics.median(means[name]), 1),
-                     "finals": finals[name], "median_final": round(statistics.median(finals[name]), 1)}
-        if name != "none" and "none" in means:
-            out[name]["p_vs_none"] = {"means": round(mann_whitney_p(means[name], means["none"]), 3),
-                                      "finals": round(mann_whitney_p(finals[name], finals["none"]), 3)}
-    return out
+def _rounded(row: dict) -> dict:
+    """A row of the report's ablation comparison for the JSON: scores to 0.1, p to 0.001."""
+    def r(key, x):
+        return x if not isinstance(x, float) else round(x, 3 if key.startswith("p_") else 1)
+    return {k: [r(k, x) for x in v] if isinstance(v, list) else r(k, v) for k, v in row.items()}
 
 
 def main() -> None:
@@ -102,7 +88,7 @@ def main() -> None:
                     failed.append(" ".join(cmd[1:]))  # a failed run must not cost the others their report
         wall = time.perf_counter() - start
 
-    from ddpg_trl.report import ReportError, load_runs, summarise, write_report
+    from ddpg_trl.report import ReportError, compare_ablations, load_runs, summarise, write_report
 
     for cmd in failed:
         print(f"a run of this sweep failed (see {SWEEP / 'launcher.log'}): {cmd}", file=sys.stderr)
@@ -121,12 +107,11 @@ def main() -> None:
     runs = load_runs(SWEEP, short, frames=args.frames)
     rows = [{k: row[k] for k in keys} for row in summarise(runs)]
     write_result("reproduction", {"frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
-                                  "ablations": args.ablations, "ablation_task": ABLATION_TASK,
+                                  "ablations_run": args.ablations, "ablation_task": ABLATION_TASK,
                                   "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
                                   "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
                                   "runs": len(runs), "left_out": short, "table": rows,
-                                  f"ablation_curve_means_10k_{args.frames // 1000}k":
-                                      ablation_curves(runs),
+                                  "ablations": [_rounded(row) for row in compare_ablations(runs)],
                                   "report": "benchmarks/results/reproduction/report.md"})
     if failed:
         sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")

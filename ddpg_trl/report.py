@@ -50,12 +50,12 @@ CALIBRATION_NOTE = ("As the paper's Figure 3: the critic's Q(s_t, a_t) against t
                     "from s_t (gamma = `loss.gamma`), for the steps of each run's last evaluation in "
                     "`q_calibration.jsonl`, pooled over seeds. Points on the dashed y = x line are estimated "
                     "exactly.")
-ABLATIONS_NOTE = ("Final scores of each ablation beside the full method (\"none\") of the same preset and "
-                  "observations; \"vs none\" is R_av minus that row's R_av. A run's curve mean is its mean eval "
-                  "return over all its evaluations after frame 0: one evaluation's return can swing by hundreds "
-                  "from the next, a whole curve much less. p is the exact two-sided Mann-Whitney (rank-sum) test "
-                  "of the row's runs against the full method's, on the final scores and on the curve means; with "
-                  "5 seeds against 5, p cannot go below 0.008.")
+ABLATIONS_NOTE = ("Final scores of each ablation beside the full method (\"none\") of the same preset, "
+                  "observations and components; \"vs none\" is R_av minus that row's R_av. A run's curve mean is "
+                  "its mean eval return over all its evaluations after frame 0: one evaluation's return can swing "
+                  "by hundreds from the next, a whole curve much less. p is the exact two-sided Mann-Whitney "
+                  "(rank-sum) test of the row's runs against the full method's, on the final scores and on the "
+                  "curve means; with 5 seeds against 5, p cannot go below 0.008.")
 
 
 class ReportError(Exception):
@@ -606,12 +606,12 @@ def _section_calibration(runs: list[Run], figures: Path, report: Path) -> str:
 def _section_ablations(runs: list[Run], rows: list[dict], figures: Path, report: Path) -> str:
     """Per task with ablation runs: their final scores and curve means beside "none", with rank tests, and their
     curves (the paper's Figure 2)."""
-    parts = ["## Ablations", ABLATIONS_NOTE]
+    parts, comparisons = ["## Ablations", ABLATIONS_NOTE], compare_ablations(runs)
     for task, task_runs in _groups(runs, lambda r: r.task).items():
         if all(r.ablation == NO_ABLATION for r in task_runs):
             continue
         task_rows = [r for r in rows if r["task"] == task]
-        parts += [f"### {task}", _ablation_table(task_rows, task_runs)]
+        parts += [f"### {task}", _ablation_table(task_rows, [c for c in comparisons if c["task"] == task])]
         png = plot_curves(_ablation_groups(task_runs), figures / f"ablations_{_slug(task)}.png",
                           f"{task}: ablations")
         parts.append(_image(png, report, f"{task} ablation curves"))
@@ -626,22 +626,62 @@ def _ablation_groups(task_runs: list[Run]) -> dict[str, list[Run]]:
     return _groups([r for r in task_runs if (r.preset, r.obs) in ablated], label)
 
 
-def _ablation_table(task_rows: list[dict], task_runs: list[Run]) -> str:
-    by_setting = _groups(task_runs, lambda r: r.setting)
-    full = {(r["preset"], r["obs"]): r for r in task_rows if r["ablation"] == NO_ABLATION}
+def compare_ablations(runs: Iterable[Run]) -> list[dict]:
+    """Each setting of a task that has ablation runs, compared with its full method (the paper's Figure 2).
+
+    One evaluation's return swings by hundreds between evaluations; the mean over a whole curve much less, so
+    each run is compared by both its final score and its curve mean (:attr:`Run.curve_mean`). An ablated
+    setting's reference is the setting with the same preset, observations and components and no ablation.
+
+    Args:
+        runs: the runs, e.g. from :func:`load_runs`. Tasks without ablation runs are left out.
+
+    Returns:
+        One dict per (task, setting), in the runs' order, with ``task``, ``setting``, ``preset``, ``obs``,
+        ``ablation``, ``n``, ``finals`` and ``curve_means`` (per run), ``median_final``,
+        ``median_curve_mean``, ``reference`` (the full method's setting; ``None`` for a full method or where
+        there is none) and ``p_finals``, ``p_curve_means``: the exact two-sided Mann-Whitney p of the
+        finals and of the curve means against the reference's (:func:`rank_test_p`; ``None`` without one).
+
+    Example:
+        >>> rows = compare_ablations(load_runs("benchmarks/runs/reproduction"))      # doctest: +SKIP
+        >>> [(r["ablation"], round(r["p_curve_means"] or 1, 3)) for r in rows][-1]   # doctest: +SKIP
+        ('no_target_net_no_batch_norm', 0.008)
+    """
+    rows = []
+    for task, task_runs in _groups(runs, lambda r: r.task).items():
+        if all(r.ablation == NO_ABLATION for r in task_runs):
+            continue
+        by_setting = _groups(task_runs, lambda r: r.setting)
+        full = {(g[0].preset, g[0].obs, g[0].components): setting
+                for setting, g in by_setting.items() if g[0].ablation == NO_ABLATION}
+        for setting, group in by_setting.items():
+            first = group[0]
+            finals, means = [r.final for r in group], [r.curve_mean for r in group]
+            reference = None if first.ablation == NO_ABLATION else full.get((first.preset, first.obs, first.components))
+            ref = by_setting.get(reference, [])
+            rows.append({"task": task, "setting": setting, "preset": first.preset, "obs": first.obs,
+                         "ablation": first.ablation, "n": len(group), "finals": finals, "curve_means": means,
+                         "median_final": float(np.median(finals)), "median_curve_mean": float(np.median(means)),
+                         "reference": reference,
+                         "p_finals": rank_test_p(finals, [r.final for r in ref]) if ref else None,
+                         "p_curve_means": rank_test_p(means, [r.curve_mean for r in ref]) if ref else None})
+    return rows
+
+
+def _ablation_table(task_rows: list[dict], comparisons: list[dict]) -> str:
+    """Table 1's rows of one task beside :func:`compare_ablations`'s for the same settings."""
+    r_av = {r["setting"]: r["r_av"] for r in task_rows}
+    by_setting = {c["setting"]: c for c in comparisons}
     table = []
     for r in task_rows:
-        group, reference = by_setting[r["setting"]], full.get((r["preset"], r["obs"]))
-        means = [run.curve_mean for run in group]
-        delta, p_final, p_curve = None, "", ""
-        if reference is not None and r["ablation"] != NO_ABLATION:
-            ref_group = by_setting[reference["setting"]]
-            delta = r["r_av"] - reference["r_av"]
-            p_final = _fmt(rank_test_p([x.final for x in group], [x.final for x in ref_group]), 3)
-            p_curve = _fmt(rank_test_p(means, [x.curve_mean for x in ref_group]), 3)
+        c = by_setting[r["setting"]]
+        delta = None if c["reference"] is None else r["r_av"] - r_av[c["reference"]]
+        p_final = "" if c["p_finals"] is None else _fmt(c["p_finals"], 3)
+        p_curve = "" if c["p_curve_means"] is None else _fmt(c["p_curve_means"], 3)
         table.append([f"{r['preset']} / {r['obs']}", r["ablation"], str(r["n"]), _fmt(r["r_av"]),
                       f"[{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]", "" if r["ablation"] == NO_ABLATION else _fmt(delta),
-                      p_final, _fmt(float(np.median(means))), p_curve])
+                      p_final, _fmt(c["median_curve_mean"]), p_curve])
     return _table(["preset / obs", "ablation", "seeds (n)", "R_av", "95% CI", "vs none", "p (finals)",
                    "median curve mean", "p (curve means)"], table)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ddpg_trl.report import bootstrap_ci, load_runs, rank_test_p, summarise, write_report
+from ddpg_trl.report import bootstrap_ci, compare_ablations, load_runs, rank_test_p, summarise, write_report
 from tests.conftest import TINY, run_module
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -160,6 +160,30 @@ def test_ablation_table_tests_each_ablation_against_the_full_method(sweep, repor
     finals = {name: _final_scores(sweep, name) for name in ("none", "no_batch_norm")}
     assert rows["no_batch_norm"]["p (finals)"] == expected(finals["no_batch_norm"][0], finals["none"])
     assert rows["no_batch_norm"]["p (curve means)"] == expected(curve_means["no_batch_norm"][0], curve_means["none"])
+
+
+def test_compare_ablations_gives_the_tables_comparison_as_data(sweep, report):
+    """What the ablation table shows, as numbers a script can use (benchmarks/reproduction.py writes them to
+    its JSON): per setting the runs' finals and curve means read from their files, the full method as the
+    ablation's reference, and the table's p values."""
+    rows = {r["ablation"]: r for r in compare_ablations(load_runs(sweep))}
+    assert set(rows) == {"none", "no_batch_norm"}
+    for name, row in rows.items():
+        curves = _eval_curves(sweep, name)
+        assert row["task"] == "pendulum" and row["n"] == len(curves)
+        assert sorted(row["finals"]) == pytest.approx(sorted(c[-1][1] for c in curves))
+        assert sorted(row["curve_means"]) == pytest.approx(sorted(statistics.mean(r for f, r in c if f > 0)
+                                                                  for c in curves))
+        assert row["median_curve_mean"] == pytest.approx(statistics.median(row["curve_means"]))
+    assert rows["none"]["reference"] is None and rows["none"]["p_finals"] is None
+    ablated = rows["no_batch_norm"]
+    assert ablated["reference"] == rows["none"]["setting"] == "paper / state"
+    assert ablated["p_curve_means"] == pytest.approx(rank_test_p(ablated["curve_means"], rows["none"]["curve_means"]))
+    section = report[0].read_text().split("## Ablations", 1)[1]
+    line = next(line for line in section.splitlines() if "| no_batch_norm |" in line)
+    cells = f"| {ablated['p_finals']:.3f} | {ablated['median_curve_mean']:.1f} | {ablated['p_curve_means']:.3f} |"
+    assert cells in line
+    assert compare_ablations([r for r in load_runs(sweep) if r.ablation == "none"]) == []  # no ablation: nothing
 
 
 def _enumerated_p(a, b):
