@@ -341,6 +341,8 @@ def test_the_planner_command_balances_the_cartpole_far_better_than_random(tmp_pa
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["planner"] == name and result["episodes"] == 1 and result["settings"]["horizon"] == 20
+    # Progress, for episodes that take minutes: each one's return on stderr as it ends.
+    assert f"cartpole_balance: episode 1/1: return {result['return_mean']:.1f} (" in proc.stderr
     # Upright, centred and still earns nearly 1 per step; the random policy earns a fraction of that.
     random_per_step = random_returns()["cartpole_balance"] / 1000
     assert result["return_mean"] > 90 and result["return_mean"] > 2 * 100 * random_per_step

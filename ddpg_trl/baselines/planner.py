@@ -218,7 +218,8 @@ def planner_returns(env, planner, task: str, episodes: int) -> tuple[list[float]
         episodes: number of episodes.
 
     Returns:
-        The undiscounted episode returns and the mean wall time of an episode in seconds.
+        The undiscounted episode returns and the mean wall time of an episode in seconds. Each episode's
+        return is also written to stderr as it ends.
     """
     inner = dm_control_env(env)
     frame_skip = int(getattr(env.base_env, "frame_skip", 1))
@@ -237,6 +238,9 @@ def planner_returns(env, planner, task: str, episodes: int) -> tuple[list[float]
                 break
             td = step_mdp(td)
         returns.append(total)
+        # An episode can take many minutes (the hopper's, the walker's): say how each went as it ends.
+        print(f"{task}: episode {len(returns)}/{episodes}: return {total:.1f} "
+              f"({time.perf_counter() - start:.0f} s so far)", file=sys.stderr, flush=True)
     return returns, (time.perf_counter() - start) / episodes
 
 
