@@ -608,10 +608,11 @@ def _section_ablations(runs: list[Run], rows: list[dict], figures: Path, report:
     curves (the paper's Figure 2)."""
     parts, comparisons = ["## Ablations", ABLATIONS_NOTE], compare_ablations(runs)
     for task, task_runs in _groups(runs, lambda r: r.task).items():
-        if all(r.ablation == NO_ABLATION for r in task_runs):
+        task_comparisons = [c for c in comparisons if c["task"] == task]
+        if not task_comparisons:  # compare_ablations leaves out the tasks without ablation runs
             continue
         task_rows = [r for r in rows if r["task"] == task]
-        parts += [f"### {task}", _ablation_table(task_rows, [c for c in comparisons if c["task"] == task])]
+        parts += [f"### {task}", _ablation_table(task_rows, task_comparisons)]
         png = plot_curves(_ablation_groups(task_runs), figures / f"ablations_{_slug(task)}.png",
                           f"{task}: ablations")
         parts.append(_image(png, report, f"{task} ablation curves"))
