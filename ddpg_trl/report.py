@@ -613,18 +613,20 @@ def _section_ablations(runs: list[Run], rows: list[dict], figures: Path, report:
             continue
         task_rows = [r for r in rows if r["task"] == task]
         parts += [f"### {task}", _ablation_table(task_rows, task_comparisons)]
-        png = plot_curves(_ablation_groups(task_runs), figures / f"ablations_{_slug(task)}.png",
+        png = plot_curves(_ablation_groups(task_runs, task_comparisons), figures / f"ablations_{_slug(task)}.png",
                           f"{task}: ablations")
         parts.append(_image(png, report, f"{task} ablation curves"))
     return "\n\n".join(parts)
 
 
-def _ablation_groups(task_runs: list[Run]) -> dict[str, list[Run]]:
-    """The runs of the presets / observations that have ablations, labelled by ablation when there is
-    one such preset / obs (the usual case), by the whole setting otherwise."""
-    ablated = {(r.preset, r.obs) for r in task_runs if r.ablation != NO_ABLATION}
-    label = (lambda r: r.ablation) if len(ablated) == 1 else (lambda r: r.setting)
-    return _groups([r for r in task_runs if (r.preset, r.obs) in ablated], label)
+def _ablation_groups(task_runs: list[Run], comparisons: list[dict]) -> dict[str, list[Run]]:
+    """The curves of the ablated settings among :func:`compare_ablations`'s rows and of their references (a full
+    method with no ablation of it is left out), labelled by ablation when there is at most one reference (the
+    usual case), by the whole setting otherwise."""
+    references = {c["reference"] for c in comparisons if c["reference"] is not None}
+    shown = references | {c["setting"] for c in comparisons if c["ablation"] != NO_ABLATION}
+    label = (lambda r: r.ablation) if len(references) == 1 else (lambda r: r.setting)
+    return _groups([r for r in task_runs if r.setting in shown], label)
 
 
 def compare_ablations(runs: Iterable[Run]) -> list[dict]:

@@ -186,6 +186,27 @@ def test_compare_ablations_gives_the_tables_comparison_as_data(sweep, report):
     assert compare_ablations([r for r in load_runs(sweep) if r.ablation == "none"]) == []  # no ablation: nothing
 
 
+def test_ablation_curves_plot_each_ablation_with_its_own_full_method(tmp_path):
+    """A sweep that also holds a TD3 full method without ablations: the ablation figure draws the paper
+    preset's ablation and the paper preset's full method, not the TD3 runs under the same "none" label."""
+    from ddpg_trl.report import Run, _ablation_groups
+
+    def run(name, components, ablation, final):
+        return Run(path=tmp_path, name=name, task="cartpole_swingup", preset="paper", obs="state", ablation=ablation,
+                   seed=0, gamma=0.99, frames=[0, 1000], returns=[0.0, final], calibration=None,
+                   components=components)
+
+    runs = [run("full", "", "none", 500.0), run("td3", "loss=td3", "none", 800.0),
+            run("no_bn", "", "no_batch_norm", 400.0)]
+    groups = _ablation_groups(runs, compare_ablations(runs))
+    assert {label: [r.name for r in g] for label, g in groups.items()} == {"none": ["full"], "no_batch_norm": ["no_bn"]}
+    with_td3_ablation = [*runs, run("td3_no_bn", "loss=td3", "no_batch_norm", 700.0)]
+    groups = _ablation_groups(with_td3_ablation, compare_ablations(with_td3_ablation))
+    assert {label: [r.name for r in g] for label, g in groups.items()} == {  # two references: the settings name them
+        "paper / state": ["full"], "paper / state / loss=td3": ["td3"], "paper / state / no_batch_norm": ["no_bn"],
+        "paper / state / loss=td3 / no_batch_norm": ["td3_no_bn"]}
+
+
 def _enumerated_p(a, b):
     """The rank test by listing every split of the pool: U counts the pairs a wins, ties as half."""
     def u(x, y):
