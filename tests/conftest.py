@@ -21,6 +21,15 @@ needs_ray = pytest.mark.skipif(
     importlib.util.find_spec("ray") is None or importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
     reason="Ray or Hydra's Ray launcher is not installed (pip install -e '.[ray]')")
 
+
+def load_benchmark(name: str):
+    """The module of ``benchmarks/NAME.py`` (benchmark scripts are files, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 # Tiny budgets shared by CLI runs: a few seconds each.
 TINY = ["total_frames=300", "init_random_frames=100", "eval_every=200", "eval_episodes=1",
         "checkpoint_every=200", "progress=false", "buffer.batch_size=16", "trainer.log_every=100"]

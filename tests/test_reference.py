@@ -5,21 +5,13 @@ networks, targets, batch-norm statistics and losses."""
 from __future__ import annotations
 
 import copy
-import importlib.util
 import json
 
 import pytest
 import torch
 from torch import nn
 
-from tests.conftest import REPO, build, fill, update
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.conftest import build, fill, load_benchmark, update
 
 
 def _tensors(module: nn.Module) -> list[torch.Tensor]:
@@ -49,8 +41,8 @@ ORDERS = {"sequential": "after", "joint": "before"}
 @pytest.fixture(scope="module", params=list(ORDERS))
 def agents(request, tmp_path_factory):
     """The paper preset's trainer and a reference agent with the preset's open choices, same weights."""
-    reference = _load("reference_ddpg")
-    flags = _load("paper_preset").REFERENCE_FLAGS
+    reference = load_benchmark("reference_ddpg")
+    flags = load_benchmark("paper_preset").REFERENCE_FLAGS
     trainer = build(tmp_path_factory.mktemp("preset"), f"learner.update_order={request.param}")
     args = reference.parser().parse_args(["--out", "unused", *flags, "--actor-step", ORDERS[request.param]])
     agent = reference.DDPG(reference.Env("cartpole_swingup", seed=0), args)
@@ -93,7 +85,7 @@ def test_preset_update_equals_the_reference_update(agents):
 def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(tmp_path):
     """A seed run on another machine leaves only its committed summary; ``paper_preset.py`` (and
     ``plugins.py``) keep it in the results unless this machine's run of that seed has got further."""
-    seed_result = _load("paper_preset").seed_result
+    seed_result = load_benchmark("paper_preset").seed_result
     committed = {"frames": 300_000, "final_return": 551.8, "curve": [[300_000, 551.8]]}
     run = tmp_path / "run"
     assert seed_result(run, committed, 300_000) == (committed, True)  # no run directory here
@@ -112,7 +104,7 @@ def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(
 def test_the_benchmark_compares_whole_curves_with_an_exact_rank_test():
     """``paper_preset.py``'s p-values: fully separated samples of 3 and 3 give 2 of the 20 splits (p = 0.1),
     identical ones 1.0; and only implementations whose seeds all reached a range are compared over it."""
-    pp = _load("paper_preset")
+    pp = load_benchmark("paper_preset")
     assert pp.mann_whitney_p([1, 2, 3], [4, 5, 6]) == pytest.approx(0.1)
     assert pp.mann_whitney_p([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
 

@@ -1,0 +1,140 @@
+"""Actor or critic: which one holds a run back? Each checkpoint's actor against the policy greedy in its critic.
+
+For every checkpoint of the given runs (default: the reproduction sweep's cartpole_swingup runs, the full method
+and its ablations),
+this script rebuilds the run's actor and critic and runs its test episodes twice, from the same starts: with
+the actor mu(s), and with the action that maximises the critic's Q(s, a) over a grid of actions. If the greedy
+policy scores higher, the critic knows a better policy than the actor has learnt (the actor lags); if not,
+the critic is what limits the run. Along the actor's episodes it also records how much the critic thinks the
+action matters (Q's range over the grid), how much the actor leaves on the table (max over the grid of Q
+minus Q(s, mu(s))), and Q(s, mu(s)) against the discounted return observed from s.
+
+    python benchmarks/critic_probe.py                                   # the sweep's cartpole_swingup runs
+    python benchmarks/critic_probe.py benchmarks/runs/reproduction/cartpole_swingup_none_seed0 --episodes 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import write_result  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_RUNS = sorted((REPO / "benchmarks" / "runs" / "reproduction").glob("cartpole_swingup_*_seed*"))
+
+
+class GreedyInCritic(TensorDictModuleBase):
+    """The policy argmax_a Q(s, a) over ``grid`` evenly spaced actions per dimension (one-dimensional actions)."""
+
+    def __init__(self, critic, low: float, high: float, grid: int):
+        super().__init__()
+        self.critic, self.actions = critic, torch.linspace(low, high, grid)[:, None]
+        self.in_keys, self.out_keys = [k for k in critic.in_keys if k != "action"], ["action"]
+
+    def q_over_grid(self, td: TensorDictBase) -> torch.Tensor:
+        """Q(s, a) for every state of ``td`` (shape ``[B]``) and every grid action: ``[B, grid]``."""
+        b, g = td.batch_size[0], len(self.actions)
+        grid = td.select(*self.in_keys).unsqueeze(1).expand(b, g).clone()
+        grid["action"] = self.actions.expand(b, g, 1)
+        return self.critic(grid)["state_action_value"].squeeze(-1)
+
+    @torch.no_grad()
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        single = td.batch_dims == 0
+        batch = td.unsqueeze(0) if single else td
+        batch["action"] = self.actions[self.q_over_grid(batch).argmax(-1)]
+        return batch.squeeze(0) if single else batch
+
+
+def probe(checkpoint: Path, episodes: int, grid: int, seed: int) -> dict:
+    """The actor's and the greedy policy's test returns from one checkpoint, with the critic's view along the
+    actor's episodes."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from ddpg_trl.builder import build_networks, seed_everything
+    from ddpg_trl.checkpoint import load_checkpoint
+    from ddpg_trl.evaluation import q_calibration, run_test_episodes
+    from ddpg_trl.loss import module_mode
+
+    state = load_checkpoint(checkpoint)
+    cfg = OmegaConf.create(state["config"])
+    cfg.device = "cpu"
+    seed_everything(seed)
+    env = instantiate(cfg.env)(seed=seed)
+    actor, critic = build_networks(cfg, env)
+    actor.load_state_dict(state["learner"]["actor"])
+    critic.load_state_dict(state["learner"]["critic"])
+    if env.action_spec.shape[-1] != 1:
+        raise SystemExit(f"{checkpoint}: the greedy policy searches one action dimension, this task has "
+                         f"{env.action_spec.shape[-1]}")
+    greedy = GreedyInCritic(critic, env.action_spec.space.low.item(), env.action_spec.space.high.item(), grid)
+    env.set_seed(seed)
+    rollouts = run_test_episodes(env, actor, episodes)
+    env.set_seed(seed)  # the same starts for the greedy policy
+    greedy_rollouts = run_test_episodes(env, greedy, episodes)
+    q, observed = q_calibration(rollouts, critic, float(cfg.loss.gamma))
+    with torch.no_grad(), module_mode(False, critic):
+        states = torch.cat([r.select(*greedy.in_keys) for r in rollouts])
+        over_grid = greedy.q_over_grid(states)
+    return {"checkpoint": str(checkpoint.relative_to(REPO)) if checkpoint.is_relative_to(REPO) else str(checkpoint),
+            "frames": int(state["counters"]["frames"]) if "frames" in state.get("counters", {}) else None,
+            "actor_return": _mean([r["next", "reward"].sum().item() for r in rollouts]),
+            "greedy_return": _mean([r["next", "reward"].sum().item() for r in greedy_rollouts]),
+            "q_range_over_actions": over_grid.amax(-1).sub(over_grid.amin(-1)).mean().item(),
+            "q_left_by_actor": over_grid.amax(-1).sub(q).mean().item(),
+            "q_mean": q.mean().item(), "observed_return_mean": observed.mean().item()}
+
+
+def _mean(xs: list[float]) -> float:
+    return sum(xs) / len(xs)
+
+
+def summary(rows: list[dict]) -> list[dict]:
+    """Per setting (a run's name without its ``_seedN``) and checkpoint frames: medians over the runs."""
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["run"].rsplit("_seed", 1)[0], row["frames"]), []).append(row)
+    keys = ("actor_return", "greedy_return", "q_range_over_actions", "q_left_by_actor", "q_mean",
+            "observed_return_mean")
+    return [{"setting": setting, "frames": frames, "n": len(g),
+             "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in g),
+             **{f"median_{k}": statistics.median(r[k] for r in g) for k in keys}}
+            for (setting, frames), g in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1] or 0))]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="*", type=Path, default=DEFAULT_RUNS, help="run directories")
+    parser.add_argument("--episodes", type=int, default=2, help="test episodes per policy and checkpoint")
+    parser.add_argument("--grid", type=int, default=41, help="actions the greedy policy compares")
+    parser.add_argument("--seed", type=int, default=12345, help="seed of the test episodes' env")
+    parser.add_argument("--every", type=int, default=50_000,
+                        help="probe the checkpoints at multiples of this many frames (checkpoint_every)")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    rows = []
+    for run in args.runs:
+        for checkpoint in sorted((run / "checkpoints").glob("frames_*.pt")):
+            if int(checkpoint.stem.split("_")[1]) % args.every:  # one written when a run was stopped
+                continue
+            rows.append({"run": run.name, **probe(checkpoint, args.episodes, args.grid, args.seed)})
+            print({k: round(v, 2) if isinstance(v, float) else v for k, v in rows[-1].items()}, file=sys.stderr)
+    if not rows:
+        raise SystemExit("no checkpoints (frames_*.pt) in the given runs")
+    write_result("critic_probe", {"episodes": args.episodes, "grid": args.grid, "seed": args.seed,
+                                  "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in rows),
+                                  "checkpoints": len(rows), "summary": summary(rows), "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
