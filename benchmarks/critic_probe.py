@@ -120,6 +120,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=50_000,
                         help="probe the checkpoints at multiples of this many frames (checkpoint_every)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--result", default="critic_probe", help="name of the results file")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     rows = []
@@ -131,9 +132,10 @@ def main() -> None:
             print({k: round(v, 2) if isinstance(v, float) else v for k, v in rows[-1].items()}, file=sys.stderr)
     if not rows:
         raise SystemExit("no checkpoints (frames_*.pt) in the given runs")
-    write_result("critic_probe", {"episodes": args.episodes, "grid": args.grid, "seed": args.seed,
+    write_result(args.result, {"episodes": args.episodes, "grid": args.grid, "seed": args.seed,
                                   "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in rows),
-                                  "checkpoints": len(rows), "summary": summary(rows), "rows": rows})
+                                  "checkpoints": len(rows), "summary": summary(rows), "rows": rows},
+                 script="critic_probe.py")
 
 
 if __name__ == "__main__":
