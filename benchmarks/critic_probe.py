@@ -1,13 +1,12 @@
 """Actor or critic: which one holds a run back? Each checkpoint's actor against the policy greedy in its critic.
 
 For every checkpoint of the given runs (default: the reproduction sweep's cartpole_swingup runs, the full method
-and its ablations),
-this script rebuilds the run's actor and critic and runs its test episodes twice, from the same starts: with
-the actor mu(s), and with the action that maximises the critic's Q(s, a) over a grid of actions. If the greedy
-policy scores higher, the critic knows a better policy than the actor has learnt (the actor lags); if not,
-the critic is what limits the run. Along the actor's episodes it also records how much the critic thinks the
-action matters (Q's range over the grid), how much the actor leaves on the table (max over the grid of Q
-minus Q(s, mu(s))), and Q(s, mu(s)) against the discounted return observed from s.
+and its ablations), this script rebuilds the run's actor and critic and runs its test episodes twice, from the
+same starts: with the actor mu(s), and with the action that maximises the critic's Q(s, a) over a grid of
+actions. If the greedy policy scores higher, the critic knows a better policy than the actor has learnt (the
+actor lags); if not, the critic is what limits the run. Along the actor's episodes it also records how much the
+critic thinks the action matters (Q's range over the grid), how much the actor leaves on the table (max over
+the grid of Q minus Q(s, mu(s))), and Q(s, mu(s)) against the discounted return observed from s.
 
     python benchmarks/critic_probe.py                                   # the sweep's cartpole_swingup runs
     python benchmarks/critic_probe.py benchmarks/runs/reproduction/cartpole_swingup_none_seed0 --episodes 2
