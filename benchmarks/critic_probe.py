@@ -85,16 +85,12 @@ def probe(checkpoint: Path, episodes: int, grid: int, seed: int) -> dict:
         states = torch.cat([r.select(*greedy.in_keys) for r in rollouts])
         over_grid = greedy.q_over_grid(states)
     return {"checkpoint": str(checkpoint.relative_to(REPO)) if checkpoint.is_relative_to(REPO) else str(checkpoint),
-            "frames": int(state["counters"]["frames"]) if "frames" in state.get("counters", {}) else None,
-            "actor_return": _mean([r["next", "reward"].sum().item() for r in rollouts]),
-            "greedy_return": _mean([r["next", "reward"].sum().item() for r in greedy_rollouts]),
+            "frames": int(state["counters"]["frames"]),
+            "actor_return": statistics.mean(r["next", "reward"].sum().item() for r in rollouts),
+            "greedy_return": statistics.mean(r["next", "reward"].sum().item() for r in greedy_rollouts),
             "q_range_over_actions": over_grid.amax(-1).sub(over_grid.amin(-1)).mean().item(),
             "q_left_by_actor": over_grid.amax(-1).sub(q).mean().item(),
             "q_mean": q.mean().item(), "observed_return_mean": observed.mean().item()}
-
-
-def _mean(xs: list[float]) -> float:
-    return sum(xs) / len(xs)
 
 
 def summary(rows: list[dict]) -> list[dict]:
@@ -107,7 +103,7 @@ def summary(rows: list[dict]) -> list[dict]:
     return [{"setting": setting, "frames": frames, "n": len(g),
              "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in g),
              **{f"median_{k}": statistics.median(r[k] for r in g) for k in keys}}
-            for (setting, frames), g in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1] or 0))]
+            for (setting, frames), g in sorted(groups.items())]
 
 
 def main() -> None:
@@ -132,8 +128,8 @@ def main() -> None:
     if not rows:
         raise SystemExit("no checkpoints (frames_*.pt) in the given runs")
     write_result(args.result, {"episodes": args.episodes, "grid": args.grid, "seed": args.seed,
-                                  "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in rows),
-                                  "checkpoints": len(rows), "summary": summary(rows), "rows": rows},
+                               "greedy_ahead": sum(r["greedy_return"] > r["actor_return"] for r in rows),
+                               "checkpoints": len(rows), "summary": summary(rows), "rows": rows},
                  script="critic_probe.py")
 
 
