@@ -9,8 +9,10 @@ from its checkpoint, and a larger `--frames` trains the same runs further. So th
 sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the
 sweep (Table 1 with the normalised scores, the ablation curves, the Q-against-return plots), with every run as
 it stood at `--frames` and the runs not yet there left out and listed, is copied to
-`benchmarks/results/reproduction/`, and `benchmarks/results/reproduction.json` gets the table, the runs left
-out, and for the ablations each run's mean eval return over its curve with rank tests against the full method.
+`benchmarks/results/reproduction/BUDGET/` (e.g. `100k/`), and `benchmarks/results/reproduction.json` gets,
+under `budgets.BUDGET`, the table, the runs left out, and for the ablations each run's mean eval return over
+its curve with rank tests against the full method. Each budget keeps its own entry and report, so a sweep
+part-way to a larger budget does not replace the last complete one.
 
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
@@ -21,6 +23,9 @@ out, and for the ablations each run's mean eval return over its curve with rank 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
+import shlex
 import shutil
 import subprocess
 import sys
@@ -28,7 +33,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, write_result  # noqa: E402
+from _common import RESULTS, machine, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
@@ -55,6 +60,11 @@ def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int
     if others:
         commands.append([*common, f"+task={','.join(others)}", "+ablation=none"])
     return commands
+
+
+def budget_name(frames: int) -> str:
+    """The key and folder name of a budget: ``100000`` -> ``"100k"``."""
+    return f"{frames // 1000}k" if frames % 1000 == 0 else str(frames)
 
 
 def _rounded(row: dict) -> dict:
@@ -96,7 +106,8 @@ def main() -> None:
         report = write_report(SWEEP, frames=args.frames)
     except ReportError as err:
         sys.exit(f"no report: {err}; the sweep's output is in {SWEEP / 'launcher.log'}")
-    out = RESULTS / "reproduction"
+    budget = budget_name(args.frames)
+    out = RESULTS / "reproduction" / budget
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     shutil.copy(report, out / "report.md")
@@ -106,13 +117,21 @@ def main() -> None:
     short: list[str] = []
     runs = load_runs(SWEEP, short, frames=args.frames)
     rows = [{k: row[k] for k in keys} for row in summarise(runs)]
-    write_result("reproduction", {"frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
-                                  "ablations_run": args.ablations, "ablation_task": ABLATION_TASK,
-                                  "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
-                                  "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
-                                  "runs": len(runs), "left_out": short, "table": rows,
-                                  "ablations": [_rounded(row) for row in compare_ablations(runs)],
-                                  "report": "benchmarks/results/reproduction/report.md"})
+    previous = RESULTS / "reproduction.json"
+    budgets = json.loads(previous.read_text()).get("budgets", {}) if previous.is_file() else {}
+    budgets[budget] = {
+        "command": "python benchmarks/reproduction.py " + shlex.join(sys.argv[1:]),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "versions": machine()["versions"],
+        "frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
+        "ablations_run": args.ablations, "ablation_task": ABLATION_TASK,
+        "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
+        "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
+        "runs": len(runs), "left_out": short, "table": rows,
+        "ablations": [_rounded(row) for row in compare_ablations(runs)],
+        "report": f"benchmarks/results/reproduction/{budget}/report.md"}
+    write_result("reproduction", {"latest": budget,
+                                  "budgets": dict(sorted(budgets.items(), key=lambda kv: kv[1]["frames"]))})
     if failed:
         sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")
 
