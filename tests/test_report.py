@@ -5,6 +5,7 @@ import json
 import math
 import shutil
 import statistics
+import sys
 
 import numpy as np
 import pytest
@@ -287,6 +288,34 @@ def test_a_report_at_a_budget_reads_each_run_as_it_stood_and_leaves_out_runs_sho
         assert run.calibration[0] == next(c["q"] for c in calibration if c["frames"] == 200)
     assert _table_row(write_report(view, out=tmp_path / "at200.md", frames=200).read_text(),
                       "pendulum", "paper / state")[3] == "200"
+
+
+def test_reproduction_keeps_each_budgets_entry_and_report(sweep, tmp_path, monkeypatch):
+    """`benchmarks/reproduction.py --report-only` at a second budget adds to its results instead of replacing the
+    first budget's (a sweep part-way to a larger budget must not cost the complete report of a smaller one)."""
+    from tests.conftest import load_benchmark
+
+    reproduction = load_benchmark("reproduction")
+    results = tmp_path / "results"
+    view = tmp_path / "sweep"
+    shutil.copytree(sweep, view, ignore=shutil.ignore_patterns("report*"))
+    monkeypatch.setattr(reproduction, "REPO", tmp_path)  # the sweep commands name the sweep relative to it
+    monkeypatch.setattr(reproduction, "SWEEP", view)
+    monkeypatch.setattr(reproduction, "RESULTS", results)
+    monkeypatch.setattr(sys.modules["_common"], "RESULTS", results)
+
+    for frames in ("300", "200"):
+        monkeypatch.setattr(sys, "argv", ["reproduction.py", "--frames", frames, "--report-only"])
+        reproduction.main()
+    data = json.loads((results / "reproduction.json").read_text())
+    assert data["latest"] == "200" and list(data["budgets"]) == ["200", "300"]  # ordered by budget
+    for budget in ("200", "300"):
+        entry = data["budgets"][budget]
+        assert entry["frames"] == int(budget) and entry["runs"] == 3 and entry["left_out"] == []
+        assert entry["command"].endswith(f"--frames {budget} --report-only")
+        report = (results / "reproduction" / budget / "report.md").read_text()
+        assert f"3 runs, each as it stood at {budget} frames" in report
+        assert {row["task"] for row in entry["table"]} == {"pendulum"}
 
 
 @pytest.mark.parametrize("frames", ["400", "0"])
