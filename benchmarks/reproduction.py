@@ -17,7 +17,7 @@ part-way to a larger budget does not replace the last complete one.
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
     python benchmarks/reproduction.py --frames 100000 --report-only   # the report at 100k of the runs there
-    python benchmarks/reproduction.py --tasks cartpole_swingup --ablations   # one task, no ablations
+    python benchmarks/reproduction.py --tasks cartpole_swingup --ablations none   # one task, no ablations
 """
 
 from __future__ import annotations
@@ -79,12 +79,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100_000, help="train every run to this many frames")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--tasks", nargs="+", default=TASKS)
-    parser.add_argument("--ablations", nargs="*", default=ABLATIONS, choices=ABLATIONS,
-                        help=f"ablations to run on {ABLATION_TASK} (none: `--ablations` alone)")
+    parser.add_argument("--ablations", nargs="+", default=ABLATIONS, choices=[*ABLATIONS, "none"],
+                        help=f"ablations to run on {ABLATION_TASK} besides the full method (default: all three; "
+                             "`none`: the full method only)")
     parser.add_argument("--report-only", action="store_true",
                         help="train nothing; report the runs that have reached --frames")
     parser.add_argument("--fresh", action="store_true", help="delete the sweep's runs first")
     args = parser.parse_args()
+    args.ablations = [a for a in args.ablations if a != "none"]
 
     if args.fresh:
         shutil.rmtree(SWEEP, ignore_errors=True)
