@@ -33,19 +33,21 @@ def machine() -> dict:
     }
 
 
+def provenance(script: str) -> dict:
+    """Where a result comes from: the command that ran ``benchmarks/SCRIPT``, the date, the machine."""
+    return {
+        "command": "python " + " ".join(shlex.quote(a) for a in [f"benchmarks/{script}", *sys.argv[1:]]),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+    }
+
+
 def write_result(name: str, figures: dict, script: str | None = None) -> dict:
     """Write ``benchmarks/results/NAME.json`` and print the same object as the last line.
 
     ``script`` names the benchmark script when it is not ``NAME.py`` (a variant's results).
     """
-    result = {
-        "benchmark": name,
-        "command": "python " + " ".join(shlex.quote(a) for a in [f"benchmarks/{script or name + '.py'}",
-                                                                  *sys.argv[1:]]),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        **figures,
-    }
+    result = {"benchmark": name, **provenance(script or f"{name}.py"), **figures}
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / f"{name}.json").write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result))

@@ -23,9 +23,7 @@ part-way to a larger budget does not replace the last complete one.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import shlex
 import shutil
 import subprocess
 import sys
@@ -33,7 +31,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, machine, write_result  # noqa: E402
+from _common import RESULTS, provenance, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
@@ -122,9 +120,7 @@ def main() -> None:
     previous = RESULTS / "reproduction.json"
     budgets = json.loads(previous.read_text()).get("budgets", {}) if previous.is_file() else {}
     budgets[budget] = {
-        "command": "python benchmarks/reproduction.py " + shlex.join(sys.argv[1:]),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "versions": machine()["versions"],
+        **provenance("reproduction.py"),  # each budget's own command, date and software
         "frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
         "ablations_run": args.ablations, "ablation_task": ABLATION_TASK,
         "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
