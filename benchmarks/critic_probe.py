@@ -12,7 +12,7 @@ the critic's targets are computed with), from the same starts.
 
     python benchmarks/critic_probe.py                                   # the sweep's cartpole_swingup runs
     python benchmarks/critic_probe.py benchmarks/runs/reproduction/cartpole_swingup_none_seed0 --episodes 2
-    python benchmarks/critic_probe.py --target-actor --from 200000 --result critic_probe_target
+    python benchmarks/critic_probe.py --target-actor --from 200000 --result NAME    # mu' too, from 200k on
 """
 
 from __future__ import annotations
