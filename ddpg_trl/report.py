@@ -454,6 +454,17 @@ def _pyplot():
     return plt
 
 
+# The figures a report draws, by file name: removed from its folder before it draws them again, so that a
+# report left where an earlier one was holds no figure of a task or ablation it no longer reports.
+FIGURE_PATTERNS = ("curves_*.png", "q_vs_return_*.png", "ablations_*.png")
+
+
+def _clear_figures(figures: Path) -> None:
+    for pattern in FIGURE_PATTERNS:
+        for png in figures.glob(pattern):
+            png.unlink()
+
+
 def _save(fig, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     # No "Software" stamp: the PNG bytes then depend on the data only.
@@ -747,6 +758,7 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: i
     report = Path(out) if out is not None else sweep_dir / "report.md"
     figures = report.with_suffix("") if report.suffix else report.with_name(report.name + "_figures")
     rows = summarise(runs)
+    _clear_figures(figures)
     budget = "" if frames is None else f", each as it stood at {frames} frames"
     sections = [
         f"# Sweep report: {sweep_dir.resolve().name}",

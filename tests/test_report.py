@@ -290,6 +290,24 @@ def test_a_report_at_a_budget_reads_each_run_as_it_stood_and_leaves_out_runs_sho
                       "pendulum", "paper / state")[3] == "200"
 
 
+def test_a_report_made_again_over_fewer_tasks_leaves_no_figure_of_the_others(sweep, tmp_path):
+    """A report written where an earlier one was (as ``reproduction.py`` does at each budget) holds the figures
+    of the tasks it reports and no other; files of other names in the folder stay."""
+    out = tmp_path / "report.md"
+    figures = tmp_path / "report"
+    figures.mkdir()
+    stale = [figures / "curves_cheetah_run.png", figures / "q_vs_return_cheetah_run.png",
+             figures / "ablations_cheetah_run.png"]
+    for png in stale:
+        png.write_bytes(PNG_MAGIC)
+    (figures / "notes.txt").write_text("mine")
+    text = write_report(sweep, out=out).read_text()
+    assert not any(png.exists() for png in stale)
+    assert (figures / "notes.txt").read_text() == "mine"
+    drawn = sorted(p.name for p in figures.glob("*.png"))
+    assert drawn and all(f"report/{name}" in text for name in drawn)
+
+
 def test_reproduction_keeps_each_budgets_entry_and_report(sweep, tmp_path, monkeypatch):
     """`benchmarks/reproduction.py --report-only` at a second budget adds to its results instead of replacing the
     first budget's (a sweep part-way to a larger budget must not cost the complete report of a smaller one)."""
