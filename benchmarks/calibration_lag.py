@@ -34,10 +34,10 @@ MIN_OBSERVED = 1.0  # below this discounted return, Q / observed says nothing
 
 def pearson(x: list[float], y: list[float]) -> float:
     """Pearson's correlation of two equally long samples (``nan`` when either is constant)."""
-    mx, my = statistics.fmean(x), statistics.fmean(y)
-    sxy = sum((a - mx) * (b - my) for a, b in zip(x, y))
-    sxx, syy = sum((a - mx) ** 2 for a in x), sum((b - my) ** 2 for b in y)
-    return sxy / (sxx * syy) ** 0.5 if sxx > 0 and syy > 0 else float("nan")
+    try:
+        return statistics.correlation(x, y)
+    except statistics.StatisticsError:  # a constant sample
+        return float("nan")
 
 
 def pairs(seed: dict, start: int, end: int | None = None) -> list[tuple[float, float, float]]:

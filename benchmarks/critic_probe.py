@@ -18,6 +18,7 @@ the critic's targets are computed with), from the same starts.
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import sys
 from pathlib import Path
@@ -94,7 +95,7 @@ def probe(checkpoint: Path, episodes: int, grid: int, seed: int, target_actor: b
     extra = {}
     target_state = target_actor_state(state["learner"]["loss"]) if target_actor else None
     if target_state is not None:
-        mu_target, _ = build_networks(cfg, env)
+        mu_target = copy.deepcopy(actor)
         mu_target.load_state_dict(target_state)
         env.set_seed(seed)
         extra["target_return"] = statistics.mean(r["next", "reward"].sum().item()
