@@ -16,6 +16,7 @@ episodes, from the same starts:
 The replay is read from the run's journal (``run_dir/replay``), never written.
 
     python benchmarks/bn_statistics_probe.py RUN_DIR [RUN_DIR ...] [--draws 8] [--result NAME]
+    python benchmarks/bn_statistics_probe.py RUN_DIR --at 100000 --momentum 0.01 --batches 300   # another momentum
 """
 
 from __future__ import annotations
@@ -72,7 +73,8 @@ def redraw_statistics(actor, observations: torch.Tensor, batches: int, batch_siz
         m.momentum = value
 
 
-def probe(checkpoint: Path, episodes: int, draws: int, batches: int, precise_batches: int, seed: int) -> dict:
+def probe(checkpoint: Path, episodes: int, draws: int, batches: int, precise_batches: int, seed: int,
+          momentum: float | None = None) -> dict:
     """Test returns of one checkpoint's actor under its own, re-drawn and precise running statistics."""
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
@@ -92,7 +94,8 @@ def probe(checkpoint: Path, episodes: int, draws: int, batches: int, precise_bat
         raise SystemExit(f"{checkpoint}: this actor has no batch norm")
     own = {k: v.clone() for k, v in actor.state_dict().items()}
     observations = replay_observations(checkpoint.parent.parent, int(state["counters"]["replay_written"]))
-    batch_size, momentum = int(cfg.buffer.batch_size), float(cfg.network.get("bn_momentum", 0.1))
+    batch_size = int(cfg.buffer.batch_size)
+    momentum = float(cfg.network.get("bn_momentum", 0.1)) if momentum is None else momentum
     generator = torch.Generator().manual_seed(seed)
 
     def test_return() -> float:
@@ -123,8 +126,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5, help="test episodes per evaluation (the trainer's 5)")
     parser.add_argument("--draws", type=int, default=8, help="re-drawn statistics per checkpoint")
     parser.add_argument("--batches", type=int, default=10, help="training passes per draw, at the run's momentum")
+    parser.add_argument("--momentum", type=float, default=None, help="the draws' momentum (default: the run's)")
     parser.add_argument("--precise-batches", type=int, default=200, help="minibatches averaged for the precise "
                                                                           "statistics")
+    parser.add_argument("--at", type=int, nargs="+", help="only the checkpoints at these frame counts")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--result", default="bn_statistics_probe")
     args = parser.parse_args()
@@ -132,15 +137,17 @@ def main() -> None:
 
     rows = []
     for run in args.runs:
-        checkpoints = sorted((run / "checkpoints").glob("frames_*.pt"))
+        checkpoints = [c for c in sorted((run / "checkpoints").glob("frames_*.pt"))
+                       if args.at is None or int(c.stem.split("_")[1]) in args.at]
         if not checkpoints:
-            raise SystemExit(f"{run}: no checkpoints")
+            raise SystemExit(f"{run}: no checkpoints" + (f" at {args.at} frames" if args.at else ""))
         for checkpoint in checkpoints:
-            rows.append(probe(checkpoint, args.episodes, args.draws, args.batches, args.precise_batches, args.seed))
+            rows.append(probe(checkpoint, args.episodes, args.draws, args.batches, args.precise_batches, args.seed,
+                              args.momentum))
             print(rows[-1], flush=True)
     spread = [r["redrawn_range"] for r in rows]
     write_result(args.result, {
-        "episodes": args.episodes, "draws": args.draws, "batches": args.batches,
+        "episodes": args.episodes, "draws": args.draws, "batches": args.batches, "momentum": args.momentum,
         "precise_batches": args.precise_batches, "checkpoints": rows,
         "median_redrawn_range": statistics.median(spread),
         "median_abs_precise_minus_own": statistics.median(abs(r["precise_return"] - r["own_return"]) for r in rows),
