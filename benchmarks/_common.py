@@ -81,3 +81,23 @@ def mann_whitney_p(a: list[float], b: list[float]) -> float:
     from ddpg_trl.report import rank_test_p
 
     return rank_test_p(a, b)
+
+
+def rebuild_from_checkpoint(checkpoint: Path, seed: int):
+    """A checkpoint's run on the CPU, for probing: its state, its config, a fresh env seeded with ``seed`` and
+    the actor and critic with the checkpoint's weights (ddpg_trl imported on first use, as above)."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from ddpg_trl.builder import build_networks, seed_everything
+    from ddpg_trl.checkpoint import load_checkpoint
+
+    state = load_checkpoint(checkpoint)
+    cfg = OmegaConf.create(state["config"])
+    cfg.device = "cpu"
+    seed_everything(seed)
+    env = instantiate(cfg.env)(seed=seed)
+    actor, critic = build_networks(cfg, env)
+    actor.load_state_dict(state["learner"]["actor"])
+    critic.load_state_dict(state["learner"]["critic"])
+    return state, cfg, env, actor, critic

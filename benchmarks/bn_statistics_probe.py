@@ -31,7 +31,7 @@ from tensordict import TensorDict
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import write_result  # noqa: E402
+from _common import rebuild_from_checkpoint, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -76,20 +76,9 @@ def redraw_statistics(actor, observations: torch.Tensor, batches: int, batch_siz
 def probe(checkpoint: Path, episodes: int, draws: int, batches: int, precise_batches: int, seed: int,
           momentum: float | None = None) -> dict:
     """Test returns of one checkpoint's actor under its own, re-drawn and precise running statistics."""
-    from hydra.utils import instantiate
-    from omegaconf import OmegaConf
-
-    from ddpg_trl.builder import build_networks, seed_everything
-    from ddpg_trl.checkpoint import load_checkpoint
     from ddpg_trl.evaluation import run_test_episodes
 
-    state = load_checkpoint(checkpoint)
-    cfg = OmegaConf.create(state["config"])
-    cfg.device = "cpu"
-    seed_everything(seed)
-    env = instantiate(cfg.env)(seed=seed)
-    actor, _ = build_networks(cfg, env)
-    actor.load_state_dict(state["learner"]["actor"])
+    state, cfg, env, actor, _ = rebuild_from_checkpoint(checkpoint, seed)
     if not batch_norms(actor):
         raise SystemExit(f"{checkpoint}: this actor has no batch norm")
     own = {k: v.clone() for k, v in actor.state_dict().items()}

@@ -28,7 +28,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import write_result  # noqa: E402
+from _common import rebuild_from_checkpoint, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_RUNS = sorted((REPO / "benchmarks" / "runs" / "reproduction").glob("cartpole_swingup_*_seed*"))
@@ -68,22 +68,10 @@ def target_actor_state(loss_state: dict) -> dict | None:
 def probe(checkpoint: Path, episodes: int, grid: int, seed: int, target_actor: bool = False) -> dict:
     """The actor's and the greedy policy's test returns from one checkpoint, with the critic's view along the
     actor's episodes (and the target actor's returns, from the same starts, with ``target_actor``)."""
-    from hydra.utils import instantiate
-    from omegaconf import OmegaConf
-
-    from ddpg_trl.builder import build_networks, seed_everything
-    from ddpg_trl.checkpoint import load_checkpoint
     from ddpg_trl.evaluation import q_calibration, run_test_episodes
     from ddpg_trl.loss import module_mode
 
-    state = load_checkpoint(checkpoint)
-    cfg = OmegaConf.create(state["config"])
-    cfg.device = "cpu"
-    seed_everything(seed)
-    env = instantiate(cfg.env)(seed=seed)
-    actor, critic = build_networks(cfg, env)
-    actor.load_state_dict(state["learner"]["actor"])
-    critic.load_state_dict(state["learner"]["critic"])
+    state, cfg, env, actor, critic = rebuild_from_checkpoint(checkpoint, seed)
     if env.action_spec.shape[-1] != 1:
         raise SystemExit(f"{checkpoint}: the greedy policy searches one action dimension, this task has "
                          f"{env.action_spec.shape[-1]}")
