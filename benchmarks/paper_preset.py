@@ -44,7 +44,9 @@ PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]
                     # batch norm on the actor's output layer too (network.actor_output_norm)
                     "preset_output_norm": ["network.actor_output_norm=true"],
                     # one frame, then one update, as the reference and the paper's Algorithm 1 alternate them
-                    "preset_fpb1": ["collector.frames_per_batch=1"]}
+                    "preset_fpb1": ["collector.frames_per_batch=1"],
+                    # the actor's running statistics averaged over ~200 minibatches, not ~20 (less noise in acting)
+                    "preset_bn_momentum_0.01": ["network.bn_momentum=0.01"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 
