@@ -9,7 +9,8 @@ one frame per collector batch). Runs go in parallel, one torch thread each, to
 largest train-mode mean Q, the random policy's return, the goals of each task, and `curve_means` (each run's
 mean eval return over 10k-150k, -200k and -300k, with exact Mann-Whitney p between implementations). A seed whose run directory is
 missing or behind (a run made on another machine) keeps its entry from the committed results, and
-`from_committed_results` lists those seeds.
+`from_committed_results` lists those seeds. Each seed collected from its run directory carries the run's
+`versions.json` (the software of each stretch it was trained in; the file's own `machine` is the collecting one's).
 
     python benchmarks/paper_preset.py --tasks cartpole_swingup --seeds 0 1 2 3 4 --frames 300000 [--jobs 2]
     python benchmarks/paper_preset.py --tasks cheetah_run --frames 100000 --impls preset   # one side only
@@ -77,6 +78,8 @@ def seed_summary(run_dir: Path, frames: int) -> dict | None:
         "frames": evals[-1]["frames"],
         "final_return": round(evals[-1]["eval/return_mean"], 1),
         "max_train_q": round(max((r["train/q_mean"] for r in rows if "train/q_mean" in r), default=0.0), 2),
+        # the software of each stretch the run was trained in (the result file's own machine is the collector's)
+        **({"versions": json.loads(versions.read_text())} if (versions := run_dir / "versions.json").is_file() else {}),
     }
 
 

@@ -99,6 +99,11 @@ def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(
     assert not from_committed and local["final_return"] == 241.0 and local["max_train_q"] == 12.0
     # A committed summary past the frames asked for is not cut to them: the local run is summarised.
     assert seed_result(run, committed, 100_000)[0]["final_return"] == 241.0
+    assert "versions" not in local
+    # A run that recorded its software carries it into its summary (the result file's machine is the collector's).
+    stretches = [{"frames": 0, "versions": {"mujoco": "4.2.0"}}]
+    (run / "versions.json").write_text(json.dumps(stretches))
+    assert seed_result(run, {**committed, "frames": 50_000}, 300_000)[0]["versions"] == stretches
 
 
 def test_the_benchmark_compares_whole_curves_with_an_exact_rank_test():
