@@ -39,11 +39,10 @@ REPO = Path(__file__).resolve().parent.parent
 def replay_observations(run_dir: Path, written: int) -> torch.Tensor:
     """The ``observation`` of every transition the replay held after ``written`` writes, read from the
     journal's chunk files without touching them."""
-    chunks = []
-    for path in sorted((run_dir / "replay").glob("*_*.pt")):
-        first, end = (int(x) for x in path.stem.split("_"))
-        if end <= written:
-            chunks.append(torch.load(path, map_location="cpu", weights_only=True)["observation"])
+    from ddpg_trl.replay_journal import ReplayJournal
+
+    chunks = [torch.load(path, map_location="cpu", weights_only=True)["observation"]
+              for _, end, path in ReplayJournal(run_dir / "replay").chunks() if end <= written]
     if not chunks:
         raise SystemExit(f"{run_dir}: no replay journal up to {written} transitions")
     return torch.cat(chunks)
@@ -92,21 +91,20 @@ def probe(checkpoint: Path, episodes: int, draws: int, batches: int, precise_bat
         return statistics.mean(r["next", "reward"].sum().item() for r in run_test_episodes(env, actor, episodes))
 
     actor.eval()
-    returns = {"own": test_return(), "redrawn": []}
+    own_return, redrawn = test_return(), []
     for _ in range(draws):
         actor.load_state_dict(own)
         redraw_statistics(actor, observations, batches, batch_size, generator, momentum)
-        returns["redrawn"].append(test_return())
+        redrawn.append(test_return())
     actor.load_state_dict(own)
     redraw_statistics(actor, observations, precise_batches, batch_size, generator, None)
-    returns["precise"] = test_return()
-    redrawn = returns["redrawn"]
+    precise_return = test_return()
     return {"checkpoint": str(checkpoint.relative_to(REPO)) if checkpoint.is_relative_to(REPO) else str(checkpoint),
-            "frames": int(state["counters"]["frames"]), "own_return": round(returns["own"], 1),
+            "frames": int(state["counters"]["frames"]), "own_return": round(own_return, 1),
             "redrawn_returns": [round(r, 1) for r in redrawn],
             "redrawn_mean": round(statistics.mean(redrawn), 1),
             "redrawn_std": round(statistics.stdev(redrawn), 1) if len(redrawn) > 1 else 0.0,
-            "redrawn_range": round(max(redrawn) - min(redrawn), 1), "precise_return": round(returns["precise"], 1)}
+            "redrawn_range": round(max(redrawn) - min(redrawn), 1), "precise_return": round(precise_return, 1)}
 
 
 def main() -> None:

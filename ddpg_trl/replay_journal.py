@@ -37,7 +37,7 @@ class ReplayJournal:
     def save(self, buffer: ReplayBuffer) -> None:
         """Write the transitions added to ``buffer`` since the last saved chunk, and prune dead chunks."""
         written, capacity = buffer.write_count, buffer.storage.max_size
-        chunks = self._chunks()
+        chunks = self.chunks()
         first = chunks[-1][1] if chunks else 0
         if written > first:
             if written - first > capacity:
@@ -66,7 +66,7 @@ class ReplayJournal:
         """
         capacity = buffer.storage.max_size
         chunks = []
-        for start, end, path in self._chunks():
+        for start, end, path in self.chunks():
             if end > written:
                 path.unlink()
             elif end > written - capacity:
@@ -91,7 +91,9 @@ class ReplayJournal:
                 buffer.storage.set(positions, TensorDict(chunk, batch_size=[end - start]))
             buffer.writer.load_state_dict({"_cursor": end % capacity, "_write_count": end})
 
-    def _chunks(self) -> list[tuple[int, int, Path]]:
+    def chunks(self) -> list[tuple[int, int, Path]]:
+        """The chunk files as ``(first, end, path)``, in write order: rows ``first`` to ``end - 1`` of the
+        buffer's write count. Only lists them (a probe may read a run's replay this way without changing it)."""
         if not self.directory.is_dir():
             return []
         found = []
