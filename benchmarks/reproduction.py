@@ -1,18 +1,26 @@
 """Reproduction at a real budget: the paper preset from states on five tasks and the Figure 2 ablations.
 
-Two Hydra multiruns (the default joblib launcher, jobs sized to the cores) into one sweep,
+Hydra multiruns (the default joblib launcher, jobs sized to the cores) into one sweep,
 `benchmarks/runs/reproduction`: the `paper` preset on cartpole_swingup, cartpole_balance, pendulum_swingup,
 reacher_easy and cheetah_run, and on cartpole_swingup each of the paper's Figure 2 ablations (no target
 network, no batch norm, neither), 5 seeds each. Every run lives in a fixed directory named after its task,
 ablation (`none`: the full method) and seed, with `resume=auto`: running the script again continues each run
 from its checkpoint, and a larger `--frames` trains the same runs further. So the budget can grow over several
 sessions, every run reaching one budget before any goes past it. Then `python -m ddpg_trl.report` over the
-sweep (Table 1 with the normalised scores, the ablation curves, the Q-against-return plots), with every run as
-it stood at `--frames` and the runs not yet there left out and listed, is copied to
+sweep's record (below; Table 1 with the normalised scores, the ablation curves, the Q-against-return plots),
+with every run as it stood at `--frames` and the runs not yet there left out and listed, is written to
 `benchmarks/results/reproduction/BUDGET/` (e.g. `100k/`), and `benchmarks/results/reproduction.json` gets,
 under `budgets.BUDGET`, the table, the runs left out, and for the ablations each run's mean eval return over
 its curve with rank tests against the full method. Each budget keeps its own entry and report, so a sweep
-part-way to a larger budget does not replace the last complete one.
+part-way to a larger budget does not replace the last complete one, and an entry is not replaced by one of
+fewer runs.
+
+The run directories (checkpoints and replay: tens of MB a run) are not committed, so a fresh clone has none.
+What the report reads of each run (its resolved config, Hydra's choices and overrides, `versions.json`, its
+`metrics.jsonl`, and the Q-calibration lines of the evaluations the budgets report) is copied after every
+call to `benchmarks/results/reproduction/runs/NAME/`, which is committed, and the report is made from there. A
+run already recorded at `--frames` is not trained again; one recorded short of it, without its directory,
+trains again from its first frame (the same software gives the same numbers).
 
     python benchmarks/reproduction.py --frames 100000            # train (or continue) every run to 100k
     python benchmarks/reproduction.py --frames 300000            # the same runs, further
@@ -28,7 +36,10 @@ import shutil
 import subprocess
 import sys
 import time
+from collections import defaultdict
 from pathlib import Path
+
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import RESULTS, provenance, write_result  # noqa: E402
@@ -40,24 +51,96 @@ ABLATIONS = ["no_target_net", "no_batch_norm", "no_target_net_no_batch_norm"]  #
 ABLATION_TASK = "cartpole_swingup"  # the paper's Figure 2 shows its ablations on cartpole too
 
 
-def sweeps(tasks: list[str], seeds: list[int], ablations: list[str], frames: int) -> list[list[str]]:
-    """The multirun commands: ``ABLATION_TASK`` with and without each ablation, then the other tasks.
+def run_name(task: str, ablation: str, seed: int) -> str:
+    """A run's directory name in the sweep and in the record: ``TASK_ABLATION_seedS`` (``none``: the full
+    method)."""
+    return f"{task}_{ablation}_seed{seed}"
 
-    Seeds vary slowest, so a sweep stopped part-way has the first seeds of every setting. Runs are named
-    ``TASK_ABLATION_seedS`` (``none``: the full method), not by Hydra's job numbers: whatever tasks, seeds
-    and ablations a later call asks for, a run keeps its directory.
+
+def planned(tasks: list[str], seeds: list[int], ablations: list[str]) -> list[tuple[str, str, int]]:
+    """The sweep's runs as ``(task, ablation, seed)``: ``ABLATION_TASK`` with and without each ablation, the
+    other tasks without."""
+    settings = [(t, a) for t in tasks for a in (["none", *ablations] if t == ABLATION_TASK else ["none"])]
+    return [(t, a, s) for s in seeds for t, a in settings]
+
+
+def sweeps(runs: list[tuple[str, str, int]], frames: int) -> list[list[str]]:
+    """The multirun commands that train ``runs`` (``(task, ablation, seed)``, as :func:`planned` gives them).
+
+    Hydra sweeps a product of value lists, so the runs are grouped by the seeds they need: per group, one
+    multirun of ``ABLATION_TASK`` over its ablations and one of the other tasks, without ablation. Seeds vary
+    slowest, so a sweep stopped part-way has the first seeds of every setting. Runs are named
+    ``TASK_ABLATION_seedS``, not by Hydra's job numbers: whatever tasks, seeds and ablations a later call asks
+    for, a run keeps its directory.
     """
-    common = [sys.executable, "-m", "ddpg_trl.train", "-m", f"seed={','.join(map(str, seeds))}",
-              "experiment=paper", f"total_frames={frames}", "logger=none", "progress=false", "threads=1",
-              "resume=auto", f"hydra.sweep.dir={SWEEP.relative_to(REPO)}",
+    common = [sys.executable, "-m", "ddpg_trl.train", "-m", "experiment=paper", f"total_frames={frames}",
+              "logger=none", "progress=false", "threads=1", "resume=auto", f"hydra.sweep.dir={SWEEP.relative_to(REPO)}",
               "hydra.sweep.subdir=${task_name}_${hydra:runtime.choices.ablation}_seed${seed}"]
-    others = [t for t in tasks if t != ABLATION_TASK]
+    seeds_of: dict[tuple[str, str], list[int]] = defaultdict(list)
+    for task, ablation, seed in runs:
+        seeds_of[(task, ablation)].append(seed)
+    groups: dict[tuple[int, ...], list[tuple[str, str]]] = defaultdict(list)
+    for setting, seeds in seeds_of.items():
+        groups[tuple(sorted(seeds))].append(setting)
     commands = []
-    if ABLATION_TASK in tasks:
-        commands.append([*common, f"+task={ABLATION_TASK}", f"+ablation={','.join(['none', *ablations])}"])
-    if others:
-        commands.append([*common, f"+task={','.join(others)}", "+ablation=none"])
+    for seeds, settings in sorted(groups.items()):
+        head = [*common[:4], f"seed={','.join(map(str, seeds))}", *common[4:]]
+        ablations = [a for t, a in settings if t == ABLATION_TASK]
+        others = [t for t, _ in settings if t != ABLATION_TASK]
+        if ablations:
+            commands.append([*head, f"+task={ABLATION_TASK}", f"+ablation={','.join(ablations)}"])
+        if others:
+            commands.append([*head, f"+task={','.join(others)}", "+ablation=none"])
     return commands
+
+
+def _complete_lines(path: Path) -> list[str]:
+    """The lines of a JSON-lines file that parse (a run being written can end in half a line)."""
+    lines = []
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            json.loads(line)
+        except ValueError:
+            continue
+        lines.append(line)
+    return lines
+
+
+def evaluated_to(run_dir: Path) -> int:
+    """The frames of a run's last evaluation (-1: none yet)."""
+    rows = [json.loads(line) for line in _complete_lines(run_dir / "metrics.jsonl")]
+    return max((int(r["frames"]) for r in rows if "eval/return_mean" in r), default=-1)
+
+
+def record_run(run_dir: Path, dest: Path, budgets: list[int]) -> bool:
+    """Copy what the report reads of one run to ``dest``, unless ``dest`` holds the run further along.
+
+    Args:
+        run_dir: the run's directory in the sweep.
+        dest: its record (replaced).
+        budgets: the frames of every budget reported: of ``q_calibration.jsonl`` (one line of test-episode
+            steps per evaluation, ~17 kB each) the record keeps the last line at or before each, and the last.
+
+    Returns:
+        Whether the record was written.
+    """
+    if evaluated_to(run_dir) < 0 or evaluated_to(run_dir) < evaluated_to(dest):
+        return False  # a run started again from zero does not replace a record of it further along
+    shutil.rmtree(dest, ignore_errors=True)
+    (dest / ".hydra").mkdir(parents=True)
+    for name in ("config.yaml", "versions.json", ".hydra/overrides.yaml"):
+        if (run_dir / name).is_file():
+            shutil.copy(run_dir / name, dest / name)
+    choices = yaml.safe_load((run_dir / ".hydra" / "hydra.yaml").read_text())["hydra"]["runtime"]["choices"]
+    (dest / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump({"hydra": {"runtime": {"choices": choices}}}))
+    (dest / "metrics.jsonl").write_text("".join(line + "\n" for line in _complete_lines(run_dir / "metrics.jsonl")))
+    calibration = _complete_lines(run_dir / "q_calibration.jsonl")
+    frames = [json.loads(line)["frames"] for line in calibration]
+    keep = {len(frames) - 1} if frames else set()
+    for budget in budgets:
+        keep |= {max((i for i, f in enumerate(frames) if f <= budget), default=-1)} - {-1}
+    (dest / "q_calibration.jsonl").write_text("".join(calibration[i] + "\n" for i in sorted(keep)))
+    return True
 
 
 def budget_name(frames: int) -> str:
@@ -89,7 +172,11 @@ def main() -> None:
     if args.fresh:
         shutil.rmtree(SWEEP, ignore_errors=True)
     SWEEP.mkdir(parents=True, exist_ok=True)
-    commands, failed, wall = sweeps(args.tasks, args.seeds, args.ablations, args.frames), [], 0.0
+    record = RESULTS / "reproduction" / "runs"
+    runs_planned = planned(args.tasks, args.seeds, args.ablations)
+    todo = [run for run in runs_planned
+            if max(evaluated_to(SWEEP / run_name(*run)), evaluated_to(record / run_name(*run))) < args.frames]
+    commands, failed, wall = sweeps(todo, args.frames), [], 0.0
     if not args.report_only:
         start = time.perf_counter()
         for cmd in commands:
@@ -98,40 +185,56 @@ def main() -> None:
                     failed.append(" ".join(cmd[1:]))  # a failed run must not cost the others their report
         wall = time.perf_counter() - start
 
-    from ddpg_trl.report import ReportError, compare_ablations, load_runs, summarise, write_report
+    from ddpg_trl.report import ReportError, load_runs
 
     for cmd in failed:
         print(f"a run of this sweep failed (see {SWEEP / 'launcher.log'}): {cmd}", file=sys.stderr)
+    previous = RESULTS / "reproduction.json"
+    budgets = json.loads(previous.read_text()).get("budgets", {}) if previous.is_file() else {}
+    reported = sorted({args.frames, *(entry["frames"] for entry in budgets.values())})
+    recorded = [run.name for run in sorted(SWEEP.iterdir())
+                if run.is_dir() and record_run(run, record / run.name, reported)]
+    print(f"recorded {len(recorded)} run(s) in {record}")
+    budget = budget_name(args.frames)
+    short: list[str] = []
     try:  # at one budget: runs not yet evaluated at --frames are left out of the table, and listed
-        report = write_report(SWEEP, frames=args.frames)
+        runs = load_runs(record, short, frames=args.frames)
     except ReportError as err:
         sys.exit(f"no report: {err}; the sweep's output is in {SWEEP / 'launcher.log'}")
+    if budgets.get(budget, {}).get("runs", 0) > len(runs):  # an entry made from run directories gone since
+        print(f"kept the {budget} entry of {previous}: it holds {budgets[budget]['runs']} runs, the record "
+              f"{len(runs)} (train the others to --frames {args.frames})", file=sys.stderr)
+    else:
+        sweep = {"sweep_commands": [" ".join(cmd[1:]) for cmd in commands], "trained": not args.report_only,
+                 "failed_sweeps": failed, "wall_s": wall}
+        _write_budget(budgets, args, record, runs, short, sweep)
+    if failed:
+        sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")
+
+
+def _write_budget(budgets: dict, args: argparse.Namespace, record: Path, runs: list, short: list[str],
+                  sweep: dict) -> None:
+    """The budget's report in ``results/reproduction/BUDGET/`` from the runs' record, and its entry in
+    ``reproduction.json`` (``sweep``: what this call ran)."""
+    from ddpg_trl.report import compare_ablations, summarise, write_report
+
     budget = budget_name(args.frames)
     out = RESULTS / "reproduction" / budget
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
-    shutil.copy(report, out / "report.md")
-    shutil.copytree(report.parent / report.stem, out / report.stem)
+    write_report(record, out=out / "report.md", frames=args.frames, title="reproduction")
     keys = ("task", "setting", "n", "frames", "r_av", "ci", "r_best", "random", "margin", "planner",
             "r_av_normalised", "r_best_normalised", "paper_normalised")
-    short: list[str] = []
-    runs = load_runs(SWEEP, short, frames=args.frames)
     rows = [{k: row[k] for k in keys} for row in summarise(runs)]
-    previous = RESULTS / "reproduction.json"
-    budgets = json.loads(previous.read_text()).get("budgets", {}) if previous.is_file() else {}
     budgets[budget] = {
         **provenance("reproduction.py"),  # each budget's own command, date and software
         "frames": args.frames, "seeds": args.seeds, "tasks": args.tasks,
-        "ablations_run": args.ablations, "ablation_task": ABLATION_TASK,
-        "sweep_commands": [" ".join(cmd[1:]) for cmd in commands],
-        "trained": not args.report_only, "failed_sweeps": failed, "wall_s": wall,
+        "ablations_run": args.ablations, "ablation_task": ABLATION_TASK, **sweep,
         "runs": len(runs), "left_out": short, "table": rows,
         "ablations": [_rounded(row) for row in compare_ablations(runs)],
         "report": f"benchmarks/results/reproduction/{budget}/report.md"}
     write_result("reproduction", {"latest": budget,
                                   "budgets": dict(sorted(budgets.items(), key=lambda kv: kv[1]["frames"]))})
-    if failed:
-        sys.exit(f"{len(failed)} sweep(s) had a failed run: see {SWEEP / 'launcher.log'}")
 
 
 if __name__ == "__main__":

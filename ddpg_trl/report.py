@@ -735,7 +735,8 @@ def _slug(name: str) -> str:
 # ---------------------------------------------------------------------------------------------- entry
 
 
-def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: int | None = None) -> Path:
+def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: int | None = None,
+                 title: str | None = None) -> Path:
     """Write the sweep's Markdown report and its PNG figures; return the report's path.
 
     Args:
@@ -744,6 +745,7 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: i
             named after it without the suffix (``SWEEP_DIR/report/``).
         frames: report the runs as they stood at this many frames, leaving out those not evaluated there yet
             (see :func:`load_runs`); ``None``: as they stand.
+        title: the sweep's name in the report's heading; default the sweep directory's name.
 
     Raises:
         ReportError: ``sweep_dir`` is missing or holds no run.
@@ -761,7 +763,7 @@ def write_report(sweep_dir: str | Path, out: str | Path | None = None, frames: i
     _clear_figures(figures)
     budget = "" if frames is None else f", each as it stood at {frames} frames"
     sections = [
-        f"# Sweep report: {sweep_dir.resolve().name}",
+        f"# Sweep report: {title or sweep_dir.resolve().name}",
         f"{len(runs)} runs{budget}; tasks: {', '.join(sorted({r.task for r in runs}))}.",
         _section_scores(rows),
         _section_curves(runs, figures, report),

@@ -311,20 +311,9 @@ def test_a_report_made_again_over_fewer_tasks_leaves_no_figure_of_the_others(swe
 def test_reproduction_keeps_each_budgets_entry_and_report(sweep, tmp_path, monkeypatch):
     """`benchmarks/reproduction.py --report-only` at a second budget adds to its results instead of replacing the
     first budget's (a sweep part-way to a larger budget must not cost the complete report of a smaller one)."""
-    from tests.conftest import load_benchmark
-
-    reproduction = load_benchmark("reproduction")
-    results = tmp_path / "results"
-    view = tmp_path / "sweep"
-    shutil.copytree(sweep, view, ignore=shutil.ignore_patterns("report*"))
-    monkeypatch.setattr(reproduction, "REPO", tmp_path)  # the sweep commands name the sweep relative to it
-    monkeypatch.setattr(reproduction, "SWEEP", view)
-    monkeypatch.setattr(reproduction, "RESULTS", results)
-    monkeypatch.setattr(sys.modules["_common"], "RESULTS", results)
-
+    reproduction, results, _ = _reproduction_in(tmp_path, sweep, monkeypatch)
     for frames in ("300", "200"):
-        monkeypatch.setattr(sys, "argv", ["reproduction.py", "--frames", frames, "--report-only"])
-        reproduction.main()
+        _reproduce(reproduction, monkeypatch, "--frames", frames, "--report-only")
     data = json.loads((results / "reproduction.json").read_text())
     assert data["latest"] == "200" and list(data["budgets"]) == ["200", "300"]  # ordered by budget
     for budget in ("200", "300"):
@@ -334,6 +323,82 @@ def test_reproduction_keeps_each_budgets_entry_and_report(sweep, tmp_path, monke
         report = (results / "reproduction" / budget / "report.md").read_text()
         assert f"3 runs, each as it stood at {budget} frames" in report
         assert {row["task"] for row in entry["table"]} == {"pendulum"}
+
+
+def _reproduction_in(tmp_path, sweep, monkeypatch):
+    """benchmarks/reproduction.py with its sweep, results and record under ``tmp_path``; the sweep a copy of
+    the tiny one."""
+    from tests.conftest import load_benchmark
+
+    reproduction = load_benchmark("reproduction")
+    results, view = tmp_path / "results", tmp_path / "sweep"
+    shutil.copytree(sweep, view, ignore=shutil.ignore_patterns("report*"))
+    monkeypatch.setattr(reproduction, "REPO", tmp_path)
+    monkeypatch.setattr(reproduction, "SWEEP", view)
+    monkeypatch.setattr(reproduction, "RESULTS", results)
+    monkeypatch.setattr(sys.modules["_common"], "RESULTS", results)
+    return reproduction, results, view
+
+
+def _reproduce(reproduction, monkeypatch, *args):
+    monkeypatch.setattr(sys, "argv", ["reproduction.py", *args])
+    reproduction.main()
+
+
+def test_reproduction_reports_from_its_record_when_the_run_directories_are_gone(sweep, tmp_path, monkeypatch,
+                                                                                 capsys):
+    """A fresh clone has no run directories: the committed record of each run (no checkpoint, no replay) gives
+    the same report, a run started again from zero does not replace its record further along, and an entry is
+    not replaced by one of fewer runs."""
+    reproduction, results, view = _reproduction_in(tmp_path, sweep, monkeypatch)
+    _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
+    record = results / "reproduction" / "runs"
+    first = json.loads((results / "reproduction.json").read_text())["budgets"]["300"]
+    names = sorted(p.parent.name for p in view.rglob("metrics.jsonl"))
+    assert sorted(p.name for p in record.iterdir()) == names and first["runs"] == 3
+    for name in names:
+        assert (record / name / "metrics.jsonl").read_text() == (view / name / "metrics.jsonl").read_text()
+        assert not list((record / name).rglob("*.pt"))  # what the report reads, not what resuming needs
+        kept = [json.loads(line)["frames"] for line in (record / name / "q_calibration.jsonl").read_text().splitlines()]
+        assert kept == [300]  # the budget's evaluation, not every one
+
+    shutil.rmtree(view)  # the clone: no run directories, the record committed
+    view.mkdir()
+    _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
+    again = json.loads((results / "reproduction.json").read_text())["budgets"]["300"]
+    assert again["table"] == first["table"] and again["left_out"] == []
+    assert "3 runs, each as it stood at 300 frames" in (results / "reproduction" / "300" / "report.md").read_text()
+
+    restarted = view / names[0]  # trained again from zero, evaluated at its first frame only
+    shutil.copytree(sweep / names[0], restarted)
+    rows = [json.loads(line) for line in (restarted / "metrics.jsonl").read_text().splitlines()]
+    (restarted / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows if r["frames"] == 0))
+    _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
+    assert (record / names[0] / "metrics.jsonl").read_text() == (sweep / names[0] / "metrics.jsonl").read_text()
+
+    shutil.rmtree(record / names[0])  # now the record holds two runs where the entry was made from three
+    _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
+    assert "kept the 300 entry" in capsys.readouterr().err
+    assert json.loads((results / "reproduction.json").read_text())["budgets"]["300"]["runs"] == 3
+
+
+def test_reproduction_trains_only_the_runs_its_record_lacks(tmp_path, monkeypatch):
+    """Runs recorded at the budget are left out of the sweep's commands; the rest are grouped into Hydra
+    multiruns over the seeds they need, each run in its named directory."""
+    from tests.conftest import load_benchmark
+
+    reproduction = load_benchmark("reproduction")
+    monkeypatch.setattr(reproduction, "REPO", tmp_path)
+    monkeypatch.setattr(reproduction, "SWEEP", tmp_path / "sweep")
+    runs = reproduction.planned(["cartpole_swingup", "reacher_easy"], [0, 1], ["no_batch_norm"])
+    assert len(runs) == 6 and runs[0] == ("cartpole_swingup", "none", 0)
+    todo = [run for run in runs if run != ("reacher_easy", "none", 0)]
+    commands = [" ".join(cmd[3:]) for cmd in reproduction.sweeps(todo, 1000)]
+    assert len(commands) == 2
+    assert "seed=0,1 " in commands[0] and commands[0].endswith("+task=cartpole_swingup +ablation=none,no_batch_norm")
+    assert "seed=1 " in commands[1] and commands[1].endswith("+task=reacher_easy +ablation=none")
+    assert all("total_frames=1000" in c and "resume=auto" in c for c in commands)
+    assert reproduction.run_name(*runs[1]) == "cartpole_swingup_no_batch_norm_seed0"
 
 
 @pytest.mark.parametrize("frames", ["400", "0"])
