@@ -18,7 +18,7 @@ fewer runs.
 The run directories (checkpoints and replay: tens of MB a run) are not committed, so a fresh clone has none.
 What the report reads of each run (its resolved config, Hydra's choices and overrides, `versions.json`, its
 `metrics.jsonl`, and the Q-calibration lines of the evaluations the budgets report) is copied after every
-call to `benchmarks/results/reproduction/runs/NAME/`, which is committed, and the report is made from there. A
+call to `benchmarks/results/reproduction/record/NAME/`, which is committed, and the report is made from there. A
 run already recorded at `--frames` is not trained again; one recorded short of it, without its directory,
 trains again from its first frame (the same software gives the same numbers).
 
@@ -172,7 +172,7 @@ def main() -> None:
     if args.fresh:
         shutil.rmtree(SWEEP, ignore_errors=True)
     SWEEP.mkdir(parents=True, exist_ok=True)
-    record = RESULTS / "reproduction" / "runs"
+    record = RESULTS / "reproduction" / "record"
     runs_planned = planned(args.tasks, args.seeds, args.ablations)
     todo = [run for run in runs_planned
             if max(evaluated_to(SWEEP / run_name(*run)), evaluated_to(record / run_name(*run))) < args.frames]

@@ -352,7 +352,7 @@ def test_reproduction_reports_from_its_record_when_the_run_directories_are_gone(
     not replaced by one of fewer runs."""
     reproduction, results, view = _reproduction_in(tmp_path, sweep, monkeypatch)
     _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
-    record = results / "reproduction" / "runs"
+    record = results / "reproduction" / "record"
     first = json.loads((results / "reproduction.json").read_text())["budgets"]["300"]
     names = sorted(p.parent.name for p in view.rglob("metrics.jsonl"))
     assert sorted(p.name for p in record.iterdir()) == names and first["runs"] == 3
@@ -380,6 +380,21 @@ def test_reproduction_reports_from_its_record_when_the_run_directories_are_gone(
     _reproduce(reproduction, monkeypatch, "--frames", "300", "--report-only")
     assert "kept the 300 entry" in capsys.readouterr().err
     assert json.loads((results / "reproduction.json").read_text())["budgets"]["300"]["runs"] == 3
+
+
+def test_the_reproduction_record_is_committed_with_the_results():
+    """The record is what survives a new clone: git must not ignore it (as it ignores run directories)."""
+    import subprocess
+
+    from tests.conftest import REPO
+
+    if not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    for path in ("benchmarks/results/reproduction/record/task_none_seed0/metrics.jsonl",
+                 "benchmarks/results/reproduction/record/task_none_seed0/.hydra/hydra.yaml"):
+        assert subprocess.run(["git", "check-ignore", "-q", path], cwd=REPO).returncode == 1, path
+    assert subprocess.run(["git", "check-ignore", "-q", "benchmarks/runs/reproduction/x/metrics.jsonl"],
+                          cwd=REPO).returncode == 0  # the run directories themselves stay out
 
 
 def test_reproduction_trains_only_the_runs_its_record_lacks(tmp_path, monkeypatch):
