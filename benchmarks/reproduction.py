@@ -129,8 +129,8 @@ def record_run(run_dir: Path, dest: Path, budgets: list[int]) -> bool:
     shutil.rmtree(dest, ignore_errors=True)
     (dest / ".hydra").mkdir(parents=True)
     for name in ("config.yaml", "versions.json", ".hydra/overrides.yaml"):
-        if (run_dir / name).is_file():
-            shutil.copy(run_dir / name, dest / name)
+        if (run_dir / name).is_file():  # paths inside the repository as the repository names them
+            (dest / name).write_text((run_dir / name).read_text().replace(f"{REPO}/", ""))
     choices = yaml.safe_load((run_dir / ".hydra" / "hydra.yaml").read_text())["hydra"]["runtime"]["choices"]
     (dest / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump({"hydra": {"runtime": {"choices": choices}}}))
     (dest / "metrics.jsonl").write_text("".join(line + "\n" for line in _complete_lines(run_dir / "metrics.jsonl")))

@@ -17,7 +17,7 @@ device: cpu
 threads: 1
 compile: auto
 progress: false
-run_dir: /work/main/benchmarks/runs/reproduction/cartpole_balance_none_seed0
+run_dir: benchmarks/runs/reproduction/cartpole_balance_none_seed0
 resume: auto
 env:
   _target_: ddpg_trl.envs.make_dmcontrol_env
