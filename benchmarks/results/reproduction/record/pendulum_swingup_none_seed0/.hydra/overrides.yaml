@@ -1,0 +1,9 @@
+- seed=0
+- experiment=paper
+- total_frames=300000
+- logger=none
+- progress=False
+- threads=1
+- resume=auto
+- +task=pendulum_swingup
+- +ablation=none
