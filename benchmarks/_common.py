@@ -54,10 +54,22 @@ def write_result(name: str, figures: dict, script: str | None = None) -> dict:
     return result
 
 
+def complete_lines(path: Path) -> list[str]:
+    """The lines of a JSON-lines file that parse (none if it is missing; a run being written can end in half a
+    line)."""
+    lines = []
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            json.loads(line)
+        except ValueError:
+            continue
+        lines.append(line)
+    return lines
+
+
 def rows_of(run_dir: Path) -> list[dict]:
     """The rows of a run's ``metrics.jsonl`` (none if it has not started)."""
-    path = run_dir / "metrics.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+    return [json.loads(line) for line in complete_lines(run_dir / "metrics.jsonl")]
 
 
 def reached(run_dir: Path) -> int:

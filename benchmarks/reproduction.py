@@ -42,7 +42,7 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, provenance, write_result  # noqa: E402
+from _common import RESULTS, complete_lines, provenance, reached, write_result  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = REPO / "benchmarks" / "runs" / "reproduction"
@@ -84,7 +84,7 @@ def sweeps(runs: list[tuple[str, str, int]], frames: int) -> list[list[str]]:
         groups[tuple(sorted(seeds))].append(setting)
     commands = []
     for seeds, settings in sorted(groups.items()):
-        head = [*common[:4], f"seed={','.join(map(str, seeds))}", *common[4:]]
+        head = [*common, f"seed={','.join(map(str, seeds))}"]
         ablations = [a for t, a in settings if t == ABLATION_TASK]
         others = [t for t, _ in settings if t != ABLATION_TASK]
         if ablations:
@@ -92,24 +92,6 @@ def sweeps(runs: list[tuple[str, str, int]], frames: int) -> list[list[str]]:
         if others:
             commands.append([*head, f"+task={','.join(others)}", "+ablation=none"])
     return commands
-
-
-def _complete_lines(path: Path) -> list[str]:
-    """The lines of a JSON-lines file that parse (a run being written can end in half a line)."""
-    lines = []
-    for line in path.read_text().splitlines() if path.is_file() else []:
-        try:
-            json.loads(line)
-        except ValueError:
-            continue
-        lines.append(line)
-    return lines
-
-
-def evaluated_to(run_dir: Path) -> int:
-    """The frames of a run's last evaluation (-1: none yet)."""
-    rows = [json.loads(line) for line in _complete_lines(run_dir / "metrics.jsonl")]
-    return max((int(r["frames"]) for r in rows if "eval/return_mean" in r), default=-1)
 
 
 def record_run(run_dir: Path, dest: Path, budgets: list[int]) -> bool:
@@ -124,7 +106,8 @@ def record_run(run_dir: Path, dest: Path, budgets: list[int]) -> bool:
     Returns:
         Whether the record was written.
     """
-    if evaluated_to(run_dir) < 0 or evaluated_to(run_dir) < evaluated_to(dest):
+    frames_reached = reached(run_dir)
+    if frames_reached < 0 or frames_reached < reached(dest):
         return False  # a run started again from zero does not replace a record of it further along
     shutil.rmtree(dest, ignore_errors=True)
     (dest / ".hydra").mkdir(parents=True)
@@ -133,8 +116,8 @@ def record_run(run_dir: Path, dest: Path, budgets: list[int]) -> bool:
             (dest / name).write_text((run_dir / name).read_text().replace(f"{REPO}/", ""))
     choices = yaml.safe_load((run_dir / ".hydra" / "hydra.yaml").read_text())["hydra"]["runtime"]["choices"]
     (dest / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump({"hydra": {"runtime": {"choices": choices}}}))
-    (dest / "metrics.jsonl").write_text("".join(line + "\n" for line in _complete_lines(run_dir / "metrics.jsonl")))
-    calibration = _complete_lines(run_dir / "q_calibration.jsonl")
+    (dest / "metrics.jsonl").write_text("".join(line + "\n" for line in complete_lines(run_dir / "metrics.jsonl")))
+    calibration = complete_lines(run_dir / "q_calibration.jsonl")
     frames = [json.loads(line)["frames"] for line in calibration]
     keep = {len(frames) - 1} if frames else set()
     for budget in budgets:
@@ -175,7 +158,7 @@ def main() -> None:
     record = RESULTS / "reproduction" / "record"
     runs_planned = planned(args.tasks, args.seeds, args.ablations)
     todo = [run for run in runs_planned
-            if max(evaluated_to(SWEEP / run_name(*run)), evaluated_to(record / run_name(*run))) < args.frames]
+            if max(reached(SWEEP / run_name(*run)), reached(record / run_name(*run))) < args.frames]
     commands, failed, wall = sweeps(todo, args.frames), [], 0.0
     if not args.report_only:
         start = time.perf_counter()
