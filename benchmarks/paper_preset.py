@@ -47,7 +47,9 @@ PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]
                     # one frame, then one update, as the reference and the paper's Algorithm 1 alternate them
                     "preset_fpb1": ["collector.frames_per_batch=1"],
                     # the actor's running statistics averaged over ~200 minibatches, not ~20 (less noise in acting)
-                    "preset_bn_momentum_0.01": ["network.bn_momentum=0.01"]}
+                    "preset_bn_momentum_0.01": ["network.bn_momentum=0.01"],
+                    # four times the uniform-random warm-up: more of the replay covers the whole action range
+                    "preset_warmup_20k": ["init_random_frames=20000"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 
