@@ -5,12 +5,14 @@ runs keep a checkpoint, so a stopped benchmark continues where it stopped when r
 `--frames` trains the same runs further. The preset's variants are in `PRESET_OVERRIDES` (e.g. `preset_fpb1`:
 one frame per collector batch). Runs go in parallel, one torch thread each, to
 `benchmarks/runs/paper_preset/IMPL/TASK_seedS`. Results accumulate per task in
-`benchmarks/results/paper_preset.json`: eval-return curves, their median and seed-to-seed spread, the critic's
-largest train-mode mean Q, the random policy's return, the goals of each task, and `curve_means` (each run's
-mean eval return over 10k-150k, -200k and -300k, with exact Mann-Whitney p between implementations). A seed whose run directory is
-missing or behind (a run made on another machine) keeps its entry from the committed results, and
-`from_committed_results` lists those seeds. Each seed collected from its run directory carries the run's
-`versions.json` (the software of each stretch it was trained in; the file's own `machine` is the collecting one's).
+`benchmarks/results/paper_preset.json`, one entry per implementation of a task, each with the budget (`frames`)
+and seeds (`seeds_asked`) of the call that wrote it: eval-return curves, their median and seed-to-seed spread,
+the critic's largest train-mode mean Q, the random policy's return, the goals of each task, and `curve_means`
+(each run's mean eval return over 10k-150k, -200k and -300k, with exact Mann-Whitney p between implementations).
+A seed whose run directory is missing or behind (a run made on another machine) keeps its entry from the
+committed results, and `from_committed_results` lists those seeds. Each seed collected from its run directory
+carries the run's `versions.json` (the software of each stretch it was trained in; the file's own `machine` is
+the collecting one's).
 
     python benchmarks/paper_preset.py --tasks cartpole_swingup --seeds 0 1 2 3 4 --frames 300000 [--jobs 2]
     python benchmarks/paper_preset.py --tasks cheetah_run --frames 100000 --impls preset   # one side only
@@ -110,11 +112,14 @@ def spread(seeds: dict[str, dict]) -> dict[int, tuple[float, float, float]]:
 
 
 def curve_summary(per_seed: dict[str, dict], seeds: list[int], frames: int) -> dict:
-    """The seeds' summaries with their median, min and max curves over seeds, the median final return, and
-    whether every seed asked for has reached ``frames``."""
+    """The budget and seeds asked for, the seeds' summaries with their median, min and max curves over seeds,
+    the median final return, and whether every seed asked for has reached ``frames``. The budget belongs to the
+    implementation: implementations of one task kept from earlier calls were run to budgets of their own."""
     stats = spread(per_seed)
     finals = [s["final_return"] for s in per_seed.values()]
     return {
+        "frames": frames,
+        "seeds_asked": seeds,
         "seeds": per_seed,
         "median_curve": [[f, m] for f, (m, _, _) in stats.items()],
         "min_curve": [[f, lo] for f, (_, lo, _) in stats.items()],
@@ -128,7 +133,7 @@ def task_summary(task: str, seeds: list[int], frames: int, impls: list[str], com
     """``committed``: the task's entry in the committed results, whose seeds stand in for missing run directories."""
     random_return = json.loads((REPO / "ddpg_trl" / "baselines" / "random_returns.json").read_text())["tasks"][task][
         "return_mean"]
-    out: dict = {"frames": frames, "seeds": seeds, "random_return": round(random_return, 1), "impls": {}}
+    out: dict = {"random_return": round(random_return, 1), "impls": {}}
     for impl in impls:
         per_seed, old = seed_summaries(RUNS / impl, task, seeds, frames,
                                        committed.get("impls", {}).get(impl, {}).get("seeds", {}))

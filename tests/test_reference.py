@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import sys
 
 import pytest
 import torch
@@ -123,3 +124,32 @@ def test_the_benchmark_compares_whole_curves_with_an_exact_rank_test():
     assert list(out) == ["10k-150k"]
     assert out["10k-150k"]["medians"] == {"a": 2.5, "b": 7.0}
     assert out["10k-150k"]["p"] == {"a/b": pytest.approx(1 / 3, abs=1e-3)}
+
+
+def test_each_implementation_in_the_benchmark_results_keeps_the_budget_it_was_run_to(tmp_path, monkeypatch):
+    """``paper_preset.py`` keeps the implementations a call did not run; each entry names its own budget and seeds,
+    so a later call at another budget does not relabel an earlier one's runs."""
+    pp = load_benchmark("paper_preset")
+    monkeypatch.setattr(pp, "RUNS", tmp_path / "runs")
+    monkeypatch.setattr(pp, "RESULTS", tmp_path)
+    monkeypatch.setattr(sys.modules["_common"], "RESULTS", tmp_path)
+    for impl, frames in (("preset", 20_000), ("reference", 10_000)):
+        run = tmp_path / "runs" / impl / "cartpole_swingup_seed0"
+        run.mkdir(parents=True)
+        rows = [{"frames": f, "eval/return_mean": f / 100, "eval/q_mean": 1.0, "eval/observed_return_mean": 2.0}
+                for f in range(10_000, frames + 1, 10_000)]
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+    def collect(impl, frames, seeds):
+        monkeypatch.setattr(sys, "argv", ["paper_preset.py", "--collect", "--impls", impl, "--frames", str(frames),
+                                          "--seeds", *map(str, seeds)])
+        pp.main()
+        return json.loads((tmp_path / "paper_preset.json").read_text())["tasks"]["cartpole_swingup"]
+
+    collect("preset", 20_000, [0])
+    task = collect("reference", 10_000, [0, 1])
+    assert "frames" not in task and "seeds" not in task
+    preset, reference = task["impls"]["preset"], task["impls"]["reference"]
+    assert (preset["frames"], preset["seeds_asked"], preset["complete"]) == (20_000, [0], True)
+    assert (reference["frames"], reference["seeds_asked"], reference["complete"]) == (10_000, [0, 1], False)
+    assert preset["seeds"]["seed0"]["final_return"] == 200.0 and task["kept_from_earlier"] == ["preset"]
