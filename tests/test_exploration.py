@@ -7,7 +7,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from ddpg_trl.loss import module_mode
-from tests.conftest import build
+from tests.conftest import build, load_benchmark
 
 SMALL = ["network.hidden_sizes=[32,32]", "init_random_frames=0", "collector.frames_per_batch=1500",
          "env.max_episode_steps=50"]
@@ -91,3 +91,22 @@ def test_ou_noise_of_the_paper_preset_has_the_stationary_variance_and_autocorrel
     previous, x = states
     assert x.std() == pytest.approx(sigma / np.sqrt(theta * (2 - theta * dt)), rel=0.15)
     assert float(np.corrcoef(previous, x)[0, 1]) == pytest.approx(1 - theta * dt, abs=0.05)
+
+
+def test_the_pendulum_reach_benchmark_tells_a_swing_up_from_noise():
+    """``benchmarks/exploration_reach.py`` measures how high a policy gets the pendulum once a start near upright
+    has fallen: the pumping yardstick gets it upright, the preset's OU noise on a zero action does not get it
+    past horizontal, from the same start."""
+    from hydra.utils import instantiate
+
+    reach = load_benchmark("exploration_reach")
+    env = instantiate(reach.compose_preset().env)()
+    settings = reach.make_settings(env, [1.0])
+    results = {}
+    for name in ("pumping (full torque along the angular velocity)", "zero action + OU noise, dt=1"):
+        env.set_seed(3)
+        with torch.no_grad():
+            results[name] = reach.episode(env, settings[name])
+    pumped, noise = results.values()
+    assert pumped["highest_after_settling"] > 0.99 and pumped["rewarded_steps"] > 0
+    assert noise["highest_after_settling"] < 0 and noise["rewarded_steps"] == 0
