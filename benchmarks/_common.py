@@ -20,7 +20,7 @@ def machine() -> dict:
     """The machine and the software versions (``ddpg_trl.versions``) a result came from."""
     import torch
 
-    from ddpg_trl.versions import software_versions
+    from ddpg_trl.versions import machine_fingerprint, software_versions
 
     return {
         "platform": platform.platform(),
@@ -30,6 +30,7 @@ def machine() -> dict:
         "torch": torch.__version__,
         "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
         "versions": software_versions(),
+        **machine_fingerprint(),
     }
 
 

@@ -1,8 +1,11 @@
-"""The software a result came from: the versions of Python and of the packages that change the numbers.
+"""The software a result came from: the versions of Python and of the packages that change the numbers, and
+the processor they ran on.
 
 Every run writes them to ``RUN_DIR/versions.json`` when it starts (and adds an entry when it resumes under
-different versions), the report prints them, and the benchmarks put them in their result files.
-``benchmarks/constraints.txt`` pins the versions of the committed results.
+different versions or on another processor), the report prints them, and the benchmarks put them in their
+result files. ``benchmarks/constraints.txt`` pins the versions of the committed results. The processor is
+there because the same software and seed on another CPU (torch picks its float kernels by the CPU's vector
+instructions) gives a run that is the same at first and drifts apart once learning starts.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from pathlib import Path
 
 # What a run's numbers depend on (simulators and their bindings included); "python" is the interpreter.
 PACKAGES = ("python", "torch", "torchrl", "tensordict", "mujoco", "dm_control", "gymnasium", "numpy", "hydra-core")
+# The processor: its model and the vector instruction set torch's CPU kernels were chosen for.
+MACHINE_FIELDS = ("cpu", "torch_cpu_kernels")
 VERSIONS_FILE = "versions.json"
 
 
@@ -37,34 +42,58 @@ def software_versions() -> dict[str, str | None]:
     return versions
 
 
+def machine_fingerprint() -> dict[str, str]:
+    """The processor a run's numbers depend on: :data:`MACHINE_FIELDS`.
+
+    Example:
+        >>> sorted(machine_fingerprint())
+        ['cpu', 'torch_cpu_kernels']
+    """
+    import torch
+
+    info: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = (part.strip() for part in line.partition(":"))
+            info.setdefault(key, value)
+    except OSError:
+        pass
+    cpu = info.get("model name") or platform.processor() or platform.machine()
+    if "cpu family" in info and "model" in info:
+        cpu += f" (family {info['cpu family']}, model {info['model']})"
+    return {"cpu": cpu, "torch_cpu_kernels": torch.backends.cpu.get_cpu_capability()}
+
+
 def record_versions(run_dir: str | Path, frames: int) -> str | None:
-    """Add the current versions to ``run_dir/versions.json`` when they differ from the last ones there.
+    """Add the current versions and processor to ``run_dir/versions.json`` when they differ from the last ones
+    there.
 
     The file holds a list of ``{"frames": F, "versions": {...}}``, one entry per start, or per resume under
-    other versions, from frame ``F`` on.
+    other versions or on another processor, from frame ``F`` on; ``versions`` holds :data:`PACKAGES` and
+    :data:`MACHINE_FIELDS` (runs recorded before the processor was lack the latter).
 
     Args:
         run_dir: the run directory.
         frames: the frame count the run starts or continues from.
 
     Returns:
-        A note naming the packages that changed since the last entry, or ``None`` (first entry, or none changed).
+        A note naming what changed since the last entry, or ``None`` (first entry, or nothing changed).
 
     Example:
         >>> record_versions("runs/cartpole_swingup/2026-12-16_10-00-00", 0)  # doctest: +SKIP
     """
     path = Path(run_dir) / VERSIONS_FILE
     entries = read_versions(run_dir)
-    current = software_versions()
+    current = {**software_versions(), **machine_fingerprint()}
     if entries and entries[-1]["versions"] == current:
         return None
     path.write_text(json.dumps([*entries, {"frames": frames, "versions": current}], indent=2) + "\n")
     if not entries:
         return None
     before = entries[-1]["versions"]
-    changed = [f"{name} {before.get(name)} -> {version}" for name, version in current.items()
+    changed = [f"{name} {before.get(name, 'not recorded')} -> {version}" for name, version in current.items()
                if before.get(name) != version]
-    return f"this run continues under other software versions than it ran with: {', '.join(changed)}"
+    return f"this run continues under other software or on another processor than it ran with: {', '.join(changed)}"
 
 
 def read_versions(run_dir: str | Path) -> list[dict]:

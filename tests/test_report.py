@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from ddpg_trl.report import bootstrap_ci, compare_ablations, load_runs, rank_test_p, summarise, write_report
+from ddpg_trl.versions import machine_fingerprint
 from tests.conftest import TINY, run_module
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -467,6 +468,8 @@ def test_each_run_records_its_software_and_the_report_prints_it(sweep, report):
     assert "## Software" in text
     assert f"| torch | {metadata.version('torch')} |" in text
     assert f"| mujoco | {metadata.version('mujoco')} |" in text
+    assert f"| torch_cpu_kernels | {machine_fingerprint()['torch_cpu_kernels']} |" in text
+    assert f"| cpu | {machine_fingerprint()['cpu']} |" in text
 
 
 def test_runs_with_other_versions_are_counted_apart(sweep, tmp_path):
@@ -483,6 +486,7 @@ def test_runs_with_other_versions_are_counted_apart(sweep, tmp_path):
     (root / "pendulum_seed0_0" / "versions.json").unlink()
     text = write_report(root).read_text()
     assert "| torch | 0.0.1 (1 runs), not recorded (1 runs) |" in text
+    assert f"| cpu | {machine_fingerprint()['cpu']} (1 runs), not recorded (1 runs) |" in text
     assert metadata.version("torch") not in text.split("## Software")[1].split("## Runs")[0]
 
 

@@ -3,7 +3,9 @@
 import json
 from importlib import metadata
 
-from ddpg_trl.versions import PACKAGES, read_versions, record_versions, software_versions
+import torch
+
+from ddpg_trl.versions import MACHINE_FIELDS, PACKAGES, read_versions, record_versions, software_versions
 
 
 def test_versions_are_the_installed_ones():
@@ -25,6 +27,24 @@ def test_a_resume_under_other_versions_adds_an_entry_and_names_what_changed(tmp_
     assert note is not None and f"mujoco 3.1.0 -> {metadata.version('mujoco')}" in note
     assert "torch" not in note
     assert [e["frames"] for e in read_versions(tmp_path)] == [0, 60_000]
+
+
+def test_a_run_records_its_processor_and_a_resume_on_another_adds_an_entry(tmp_path):
+    """The same software on another CPU gives other numbers once learning starts, so a run names its CPU and the
+    instruction set torch's kernels use, and a resume on another processor (or from a record without one) says
+    so."""
+    record_versions(tmp_path, 0)
+    (entry,) = read_versions(tmp_path)
+    assert set(MACHINE_FIELDS) <= set(entry["versions"])
+    assert entry["versions"]["torch_cpu_kernels"] == torch.backends.cpu.get_cpu_capability()
+    assert entry["versions"]["cpu"]
+
+    entry["versions"]["cpu"] = "another CPU"
+    del entry["versions"]["torch_cpu_kernels"]
+    (tmp_path / "versions.json").write_text(json.dumps([entry]))
+    note = record_versions(tmp_path, 40_000)
+    assert note is not None and "cpu another CPU -> " in note and "torch_cpu_kernels not recorded -> " in note
+    assert "mujoco" not in note
 
 
 def test_an_unreadable_file_reads_as_no_record(tmp_path):
