@@ -721,7 +721,7 @@ def _section_software(runs: list[Run]) -> str:
     rows = [[name, ", ".join(f"{v} ({n} runs)" if len(found) > 1 else v for v, n in sorted(found.items()))]
             for name, found in counts.items()]
     intro = ("The versions and the processor each run recorded in its `versions.json`; where runs differ, the "
-             "number of runs with each follows it. The same software and seed on another processor gives other "
+             "number of runs with each follows it. The same software and seed on another processor can give other "
              "numbers once learning starts.")
     return "\n\n".join(["## Software", intro, _table(["package", "version"], rows)])
 

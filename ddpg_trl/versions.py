@@ -4,8 +4,9 @@ the processor they ran on.
 Every run writes them to ``RUN_DIR/versions.json`` when it starts (and adds an entry when it resumes under
 different versions or on another processor), the report prints them, and the benchmarks put them in their
 result files. ``benchmarks/constraints.txt`` pins the versions of the committed results. The processor is
-there because the same software and seed on another CPU (torch picks its float kernels by the CPU's vector
-instructions) gives a run that is the same at first and drifts apart once learning starts.
+there because the same software and seed on another CPU can give a run that is the same at first and drifts
+apart once learning starts: torch's kernels, and the code ``torch.compile`` generates, are chosen for the CPU's
+vector instructions.
 """
 
 from __future__ import annotations

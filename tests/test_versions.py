@@ -30,7 +30,7 @@ def test_a_resume_under_other_versions_adds_an_entry_and_names_what_changed(tmp_
 
 
 def test_a_run_records_its_processor_and_a_resume_on_another_adds_an_entry(tmp_path):
-    """The same software on another CPU gives other numbers once learning starts, so a run names its CPU and the
+    """The same software on another CPU can give other numbers once learning starts, so a run names its CPU and the
     instruction set torch's kernels use, and a resume on another processor (or from a record without one) says
     so."""
     record_versions(tmp_path, 0)
