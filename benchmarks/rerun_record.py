@@ -24,7 +24,7 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import complete_lines, write_result  # noqa: E402
+from _common import reached, rows_of, write_result  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -32,10 +32,10 @@ RECORD = HERE / "results" / "reproduction" / "record"
 RUNS = HERE / "runs" / "rerun_record"
 
 
-def evaluations(metrics: Path, frames: int) -> dict[int, float]:
-    """``eval/return_mean`` by frame, up to ``frames``, from a ``metrics.jsonl``."""
-    rows = [json.loads(line) for line in complete_lines(metrics)]
-    return {r["frames"]: r["eval/return_mean"] for r in rows if "eval/return_mean" in r and r["frames"] <= frames}
+def evaluations(run_dir: Path, frames: int) -> dict[int, float]:
+    """``eval/return_mean`` by frame, up to ``frames``, from a run's ``metrics.jsonl``."""
+    return {r["frames"]: r["eval/return_mean"] for r in rows_of(run_dir)
+            if "eval/return_mean" in r and r["frames"] <= frames}
 
 
 def main() -> None:
@@ -50,7 +50,7 @@ def main() -> None:
                          f"{', '.join(sorted(p.name for p in RECORD.iterdir()))}")
     overrides = [o for o in yaml.safe_load((recorded / ".hydra" / "overrides.yaml").read_text())
                  if not o.startswith("resume=")]
-    before = evaluations(recorded / "metrics.jsonl", args.frames)
+    before = evaluations(recorded, args.frames)
     if max(before, default=-1) < args.frames:
         raise SystemExit(f"the record of {args.name} has no evaluation at {args.frames} frames")
 
@@ -58,16 +58,18 @@ def main() -> None:
     shutil.rmtree(run_dir, ignore_errors=True)  # a fresh run: only this script writes here
     command = [sys.executable, "-m", "ddpg_trl.train", *overrides, f"hydra.run.dir={run_dir}"]
     RUNS.mkdir(parents=True, exist_ok=True)
-    log = (RUNS / f"{args.name}.log").open("w")  # a file, not a pipe: a full pipe would stall the run
-    process = subprocess.Popen(command, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-    while process.poll() is None and max(evaluations(run_dir / "metrics.jsonl", args.frames), default=-1) < args.frames:
-        time.sleep(5)
-    if process.poll() is None:
-        process.terminate()
-        process.wait()
-    elif process.returncode:
-        raise SystemExit(f"the run failed:\n{(RUNS / f'{args.name}.log').read_text()[-3000:]}")
-    again = evaluations(run_dir / "metrics.jsonl", args.frames)
+    log = RUNS / f"{args.name}.log"  # a file, not a pipe: a full pipe would stall the run
+    with log.open("w") as out:
+        process = subprocess.Popen(command, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
+        while process.poll() is None and reached(run_dir) < args.frames:
+            time.sleep(5)
+        stopped = process.poll() is None
+        if stopped:
+            process.terminate()
+            process.wait()
+    if not stopped and process.returncode:
+        raise SystemExit(f"the run failed:\n{log.read_text()[-3000:]}")
+    again = evaluations(run_dir, args.frames)
 
     rows = [{"frames": f, "record": round(before[f], 3), "again": round(again[f], 3)} for f in sorted(again)]
     parted = next((r["frames"] for r in rows if r["record"] != r["again"]), None)
