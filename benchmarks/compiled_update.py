@@ -5,12 +5,15 @@ learning-phase frames of the training loop.
   overrides say ``obs=pixels``) and share weights and batches, ``--updates`` of them drawn ahead (from pixels
   with batches of 256, keep it small: 100 such batches take 13 GB). Each preset is timed in alternating rounds
   of eager and compiled updates after the compilation's warm-up. The compiled learner's losses must agree with
-  the eager one's before anything is timed.
-- **Loop** (``--blocks N``): two trainers, ``compile=false`` and ``compile=true``, each run the loop's own work
-  per collected batch (collect with the policy, store, sample, update) in alternating blocks of 100 frames
-  after the random warm-up and the compilation; the figure is the median over blocks of the compiled block's
-  time over the eager block's next to it, so the machine's drift cancels. The time the compiled trainer's
-  first learning frames take, compilation included, is reported beside it.
+  the eager one's before anything is timed. A third learner, compiled with ``learner.skip_guards=false``,
+  checks torch.compile's guards on every update, where the default skips them after its warm-up: its rounds
+  alternate with the other two.
+- **Loop** (``--blocks N``): three trainers, ``compile=false``, ``compile=true`` and ``compile=true
+  learner.skip_guards=false``, each run the loop's own work per collected batch (collect with the policy,
+  store, sample, update) in alternating blocks of 100 frames after the random warm-up and the compilation; the
+  figures are medians over blocks of one block's time over its neighbour's of the other trainer, so the
+  machine's drift cancels. The time the compiled trainer's first learning frames take, compilation included,
+  is reported beside them.
 
     python benchmarks/compiled_update.py [--presets paper modern 'modern collector.compile_policy=false']
         [--updates 300] [--rounds 3] [--blocks 16] [--threads 1]
@@ -57,11 +60,10 @@ def slug(preset: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", preset)
 
 
-def loop_frames(preset: str, compile: bool, run_dir: Path, warmup: int, threads: int = 1):
+def loop_frames(preset: str, overrides: list[str], run_dir: Path, warmup: int, threads: int = 1):
     """A function that runs ``n`` frames of a trainer's loop (collect a batch, store it, make the batch's updates),
-    the trainer built with ``compile`` and past its ``warmup`` random frames."""
-    trainer = build(preset, run_dir, f"compile={str(compile).lower()}", f"init_random_frames={warmup}",
-                    f"threads={threads}")
+    the trainer built with ``overrides`` and past its ``warmup`` random frames."""
+    trainer = build(preset, run_dir, *overrides, f"init_random_frames={warmup}", f"threads={threads}")
     batches = iter(trainer.collector)
 
     def frames(n: int) -> None:
@@ -75,27 +77,38 @@ def loop_frames(preset: str, compile: bool, run_dir: Path, warmup: int, threads:
     return frames
 
 
+LOOPS = {"eager": ["compile=false"], "compiled": ["compile=true"],
+         "compiled, guards checked": ["compile=true", "learner.skip_guards=false"]}
+
+
 def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:
-    """Milliseconds per learning-phase frame, eager and compiled, in alternating blocks of 100 frames."""
+    """Milliseconds per learning-phase frame of each of ``LOOPS``, in alternating blocks of 100 frames."""
     loops, first_s = {}, {}
-    for compile in (False, True):
-        loops[compile] = loop_frames(preset, compile, tmp / f"{slug(preset)}_loop_{compile}", warmup=1000,
-                                     threads=threads)
+    for name, overrides in LOOPS.items():
+        loops[name] = loop_frames(preset, overrides, tmp / f"{slug(preset)}_loop_{slug(name)}", warmup=1000,
+                                  threads=threads)
         start = time.perf_counter()
-        loops[compile](200)  # the compiled trainer compiles its policy and update here
-        first_s[compile] = time.perf_counter() - start
-    ms = {False: [], True: []}
+        loops[name](200)  # a compiled trainer compiles its policy and update here
+        first_s[name] = time.perf_counter() - start
+    ms = {name: [] for name in loops}
     for _ in range(blocks):
-        for compile, run in loops.items():
+        for name, run in loops.items():
             start = time.perf_counter()
             run(100)
-            ms[compile].append((time.perf_counter() - start) * 10)
-    ratios = [c / e for e, c in zip(ms[False], ms[True])]
-    return {"eager_ms_per_frame": round(statistics.median(ms[False]), 2),
-            "compiled_ms_per_frame": round(statistics.median(ms[True]), 2),
-            "compiled_over_eager_median": round(statistics.median(ratios), 3),
-            "compiled_over_eager_quartiles": [round(q, 3) for q in statistics.quantiles(ratios, n=4)[::2]],
-            "first_200_frames_s": {"eager": round(first_s[False], 1), "compiled": round(first_s[True], 1)}}
+            ms[name].append((time.perf_counter() - start) * 10)
+
+    def ratios(a, b):
+        return [x / y for x, y in zip(ms[a], ms[b])]
+
+    return {"eager_ms_per_frame": round(statistics.median(ms["eager"]), 2),
+            "compiled_ms_per_frame": round(statistics.median(ms["compiled"]), 2),
+            "compiled_over_eager_median": round(statistics.median(ratios("compiled", "eager")), 3),
+            "compiled_over_eager_quartiles": [round(q, 3) for q in
+                                              statistics.quantiles(ratios("compiled", "eager"), n=4)[::2]],
+            "guards_checked_ms_per_frame": round(statistics.median(ms["compiled, guards checked"]), 2),
+            "skipped_over_checked_median": round(statistics.median(
+                ratios("compiled", "compiled, guards checked")), 3),
+            "first_200_frames_s": {"eager": round(first_s["eager"], 1), "compiled": round(first_s["compiled"], 1)}}
 
 
 def time_updates(learner, batches) -> float:
@@ -122,11 +135,14 @@ def main() -> None:
             small = "buffer.storage.max_size=5000"
             eager = build(preset, Path(tmp) / f"{slug(preset)}_eager", small, "learner.compile=false")
             compiled = build(preset, Path(tmp) / f"{slug(preset)}_compiled", small, "learner.compile=true")
+            guarded = build(preset, Path(tmp) / f"{slug(preset)}_guarded", small, "learner.compile=true",
+                            "learner.skip_guards=false")
             torch.set_num_threads(args.threads)
             saved = io.BytesIO()
             torch.save(eager.learner.state_dict(), saved)
-            saved.seek(0)
-            compiled.learner.load_state_dict(torch.load(saved, weights_only=True))
+            for other in (compiled, guarded):
+                saved.seek(0)
+                other.learner.load_state_dict(torch.load(saved, weights_only=True))
             env = eager.evaluator.env
             eager.buffer.extend(env.rollout(5000, break_when_any_done=False))
             # Fresh batches for every pass: the loss writes its outputs into a batch, and a batch seen twice would
@@ -145,18 +161,23 @@ def main() -> None:
                 raise SystemExit(f"{preset}: compiled losses {first} differ from eager {reference}")
             warm_s = time_updates(compiled.learner, fresh()) * args.updates / 1000  # untimed
             time_updates(eager.learner, fresh())
-            eager_ms, compiled_ms = [], []
+            time_updates(guarded.learner, fresh())
+            eager_ms, compiled_ms, guarded_ms = [], [], []
             for _ in range(args.rounds):
                 eager_ms.append(time_updates(eager.learner, fresh()))
                 compiled_ms.append(time_updates(compiled.learner, fresh()))
+                guarded_ms.append(time_updates(guarded.learner, fresh()))
             figures[preset] = {
                 "eager_ms_per_update": [round(v, 3) for v in eager_ms],
                 "compiled_ms_per_update": [round(v, 3) for v in compiled_ms],
                 "speedup_median": round(statistics.median(e / c for e, c in zip(eager_ms, compiled_ms)), 3),
+                "compiled_guards_checked_ms_per_update": [round(v, 3) for v in guarded_ms],
+                "skipped_over_checked_median": round(statistics.median(
+                    c / g for c, g in zip(compiled_ms, guarded_ms)), 3),
                 "first_compiled_update_s": round(compile_s, 1),
                 "warm_up_round_s": round(warm_s, 1),
             }
-            del eager, compiled, batches  # two pixel trainers and their buffers take gigabytes
+            del eager, compiled, guarded, batches  # pixel trainers and their buffers take gigabytes
             gc.collect()
             if args.blocks:
                 loops[preset] = time_loops(preset, args.blocks, Path(tmp), args.threads)

@@ -82,6 +82,7 @@ learner:
   total_frames: ${total_frames}
   init_random_frames: ${init_random_frames}
   compile: ${ddpg_trl.compiled:${compile},${total_frames},${init_random_frames}}  # torch.compile the loss's forward and backward passes
+  skip_guards: true        # compiled: after 10 updates, skip torch.compile's guard checks on batches laid out as before
   cudagraphs: false        # record the whole update as one CUDA graph and replay it (device=cuda only)
 
 # What the collector runs: called with the actor and the exploration module (TorchRL's sequence of the two:

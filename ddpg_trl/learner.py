@@ -24,6 +24,8 @@ PRIORITY_KEY = "td_error"  # TorchRL's default priority key, which its losses an
 # torch.compile's settings for the update and the acting policy: random ops (exploration noise, TD3's target
 # noise) fall back to torch's own, so a compiled run draws the same random numbers as an eager one.
 COMPILE_KWARGS = {"options": {"fallback_random": True}}
+# Compiled updates that check torch.compile's guards before the learner stops evaluating them (see update()).
+GUARDED_UPDATES = 10
 
 
 def loss_halves(loss):
@@ -74,7 +76,11 @@ class DDPGLearner:
         init_random_frames: the frame count at which it starts.
         compile: compile the loss's forward and backward passes with ``torch.compile`` (the first updates
             then take the compilation's time; the results are those of the eager update up to float rounding,
-            and random ops draw what they would draw eagerly: ``COMPILE_KWARGS``).
+            and random ops draw what they would draw eagerly: ``COMPILE_KWARGS``). After ``GUARDED_UPDATES``
+            updates in this process, the compiled passes run without re-checking torch.compile's guards on
+            batches laid out as the ones they were warmed up on (see :meth:`update`), unless ``skip_guards``
+            is false.
+        skip_guards: let compiled updates skip the guards after the warm-up (no effect on eager updates).
         cudagraphs: record the whole update (losses, both optimiser steps, target update) as one CUDA graph
             after ``CUDAGRAPH_WARMUP`` eager updates and replay it (``tensordict.nn.CudaGraphModule``); the
             learning rates become device tensors, so the schedule still reaches the replayed steps. Needs the
@@ -90,7 +96,7 @@ class DDPGLearner:
     def __init__(self, *, actor: nn.Module, critic: nn.Module, loss, target_update, actor_optimizer,
                  critic_optimizer, update_order: str = "sequential", final_lr_scale: float = 1.0,
                  total_frames: int = 1, init_random_frames: int = 0, compile: bool = False,
-                 cudagraphs: bool = False) -> None:
+                 cudagraphs: bool = False, skip_guards: bool = True) -> None:
         if update_order not in UPDATE_ORDERS:
             raise ValueError(f"learner.update_order must be one of {', '.join(UPDATE_ORDERS)}, got {update_order!r}")
         self.actor, self.critic, self.loss, self.target_update = actor, critic, loss, target_update
@@ -98,6 +104,8 @@ class DDPGLearner:
         self.update_order, self.final_lr_scale = update_order, final_lr_scale
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.updates, self.cudagraphs, self.compiled = 0, cudagraphs, compile
+        # Compiled updates made in this process, and the batch layout they were made on (update()).
+        self.guarded_updates, self._warm_layout, self.skip_guards = 0, None, skip_guards
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         self._modes = ModeSwitch(actor, critic)
         # A loss may declare that its actor (and the targets) step once every few critic steps (TD3's delay).
@@ -137,11 +145,36 @@ class DDPGLearner:
             0-dim tensors ``loss/critic``, ``loss/actor`` (on updates that step the actor) and ``train/q_mean``
             (the critic's mean estimate on the batch, over the twins of a loss that has several).
         """
-        stats, td_error = self._updates[self.updates % self.actor_delay == 0](batch)
+        step = self._updates[self.updates % self.actor_delay == 0]
+        if self._skips_guards(batch):
+            # torch.compile checks some 2000 guards (every parameter, buffer and module flag the losses read)
+            # before each compiled pass: about 1 ms of a ~8 ms update. After the warm-up nothing they check
+            # changes (the same modules and modes each time, and _skips_guards checks the batch's layout),
+            # so only the guards that tell the compiled variants apart run.
+            with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
+                stats, td_error = step(batch)
+        else:
+            stats, td_error = step(batch)
         self.updates += 1
         # Where a prioritized buffer reads each transition's new priority (update_tensordict_priority).
         batch.set(PRIORITY_KEY, td_error)
         return stats
+
+    def _skips_guards(self, batch: TensorDictBase) -> bool:
+        """Whether this compiled update may skip torch.compile's guards: after ``GUARDED_UPDATES`` guarded ones
+        in this process (every variant compiled: a delayed actor's, a lazily built estimator's), on a batch
+        laid out as all of theirs were (size and entries). Never for eager or CUDA-graph updates."""
+        if not (self.compiled and self.skip_guards) or self.cudagraphs:
+            return False
+        layout = (batch.batch_size, frozenset(batch.keys(True, True)))
+        if self.guarded_updates < GUARDED_UPDATES:
+            self.guarded_updates += 1
+            if self._warm_layout is None:
+                self._warm_layout = layout
+            elif layout != self._warm_layout:  # warmed up on several layouts: keep checking every time
+                self._warm_layout = False
+            return False
+        return layout == self._warm_layout
 
     def read(self, stats: Sequence[dict[str, torch.Tensor]]) -> dict[str, list[float]]:
         """The values of the last ``len(stats)`` updates' outputs, in one transfer from the device.

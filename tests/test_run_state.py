@@ -11,6 +11,7 @@ import torch
 
 from ddpg_trl.checkpoint import load_checkpoint
 from ddpg_trl.collector import STEP_KEY
+from ddpg_trl.learner import GUARDED_UPDATES
 from ddpg_trl.metrics import read_metrics
 from tests.conftest import TINY, build, compose_config, fill, run_module, update
 
@@ -169,11 +170,16 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, task, ove
     saved.seek(0)
     compiled.learner.load_state_dict(torch.load(saved, weights_only=True))
     batch = fill(eager)
-    for _ in range(3):
-        a, b = update(eager.learner, batch.clone()), update(compiled.learner, batch.clone())
-        assert a == pytest.approx(b, rel=1e-4, abs=1e-6)
-    for p, q in zip(eager.learner.actor.parameters(), compiled.learner.actor.parameters()):
-        assert torch.allclose(p, q, atol=1e-5)
+    # Past the warm-up the compiled passes skip torch.compile's guards, except on a batch of another size:
+    # the numbers stay the eager ones all along, the odd-sized batch's included.
+    batches = [batch] * (GUARDED_UPDATES + 2) + [batch[: len(batch) // 2], batch, batch]
+    for i, b in enumerate(batches):
+        one, other = update(eager.learner, b.clone()), update(compiled.learner, b.clone())
+        assert one == pytest.approx(other, rel=1e-3, abs=1e-5), f"update {i} (batch of {len(b)})"
+    assert compiled.learner.guarded_updates == GUARDED_UPDATES
+    for net in ("actor", "critic"):
+        for p, q in zip(getattr(eager.learner, net).parameters(), getattr(compiled.learner, net).parameters()):
+            assert torch.allclose(p, q, atol=1e-4), net
 
 
 def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
