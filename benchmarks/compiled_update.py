@@ -8,8 +8,9 @@ learning-phase frames of the training loop.
   the eager one's before anything is timed. A third learner, compiled with ``learner.skip_guards=false``,
   checks torch.compile's guards on every update, where the default skips them after its warm-up: its rounds
   alternate with the other two.
-- **Loop** (``--blocks N``): three trainers, ``compile=false``, ``compile=true`` and ``compile=true
-  learner.skip_guards=false``, each run the loop's own work per collected batch (collect with the policy,
+- **Loop** (``--blocks N``): three trainers, ``compile=false``, ``compile=true`` and ``compile=true`` with
+  torch.compile's guards checked on every update and policy call (``learner.skip_guards=false
+  ++collector.skip_guards=false``), each run the loop's own work per collected batch (collect with the policy,
   store, sample, update) in alternating blocks of 100 frames after the random warm-up and the compilation; the
   figures are medians over blocks of one block's time over its neighbour's of the other trainer, so the
   machine's drift cancels. The time the compiled trainer's first learning frames take, compilation included,
@@ -77,8 +78,10 @@ def loop_frames(preset: str, overrides: list[str], run_dir: Path, warmup: int, t
     return frames
 
 
+# The third checks torch.compile's guards on every update and every step's policy call (both skip them after a
+# warm-up by default).
 LOOPS = {"eager": ["compile=false"], "compiled": ["compile=true"],
-         "compiled, guards checked": ["compile=true", "learner.skip_guards=false"]}
+         "compiled, guards checked": ["compile=true", "learner.skip_guards=false", "++collector.skip_guards=false"]}
 
 
 def time_loops(preset: str, blocks: int, tmp: Path, threads: int = 1) -> dict:

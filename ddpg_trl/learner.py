@@ -24,8 +24,53 @@ PRIORITY_KEY = "td_error"  # TorchRL's default priority key, which its losses an
 # torch.compile's settings for the update and the acting policy: random ops (exploration noise, TD3's target
 # noise) fall back to torch's own, so a compiled run draws the same random numbers as an eager one.
 COMPILE_KWARGS = {"options": {"fallback_random": True}}
-# Compiled updates that check torch.compile's guards before the learner stops evaluating them (see update()).
-GUARDED_UPDATES = 10
+# Calls of a compiled function, on one layout of its input, that check torch.compile's guards before
+# SkipGuardsAfterWarmup stops evaluating them.
+GUARDED_CALLS = 10
+
+
+class SkipGuardsAfterWarmup:
+    """A compiled function that stops checking torch.compile's guards once warmed up on its input's layout.
+
+    Before each call of a compiled function torch.compile checks its guards: the structure, flags and tensors
+    of every module and input the graph read. For DDPG's losses that is some 2000 checks, 0.5-0.9 ms a call
+    on a 2-core CPU. In a training loop nothing they check changes from call to call (the same modules, in the
+    same modes, on inputs of one size and set of entries), so after the first ``warmup`` calls on an input
+    layout (its batch size and entries, compared on every call) the function runs with only the guards that
+    tell its compiled variants apart (``skip_guard_eval_unsafe``). An input of a layout not seen ``warmup``
+    times runs with every guard, and recompiles if it must; so does a call that torch refuses to run without
+    them (it then warms up again).
+
+    What it cannot see is a Python attribute the graph read changing after the warm-up (a float on a module,
+    say): the graph would go on with the old value. DDPG's losses and policies keep such values fixed for the
+    whole run; what changes (noise scales, learning rates) lives in tensors or outside the graph.
+
+    Args:
+        fn: the compiled function, taking a tensordict first.
+        warmup: guarded calls per input layout.
+
+    Example:
+        >>> step = SkipGuardsAfterWarmup(torch.compile(policy))   # doctest: +SKIP
+        >>> out = [step(td) for _ in range(20)]  # the last 10 without the guards   # doctest: +SKIP
+    """
+
+    def __init__(self, fn, warmup: int = GUARDED_CALLS) -> None:
+        self.fn, self.warmup = fn, warmup
+        self.guarded_calls: dict = {}  # input layout -> calls made with the guards checked
+
+    def __call__(self, td: TensorDictBase, *args, **kwargs):
+        layout = (td.batch_size, frozenset(td.keys(True, True)))
+        calls = self.guarded_calls.get(layout, 0)
+        if calls >= self.warmup:
+            try:
+                with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
+                    return self.fn(td, *args, **kwargs)
+            except RuntimeError as err:  # raised before the graph runs: nothing was computed
+                if "skip_guard_eval_unsafe" not in str(err):
+                    raise
+                calls = 0
+        self.guarded_calls[layout] = calls + 1
+        return self.fn(td, *args, **kwargs)
 
 
 def loss_halves(loss):
@@ -76,11 +121,9 @@ class DDPGLearner:
         init_random_frames: the frame count at which it starts.
         compile: compile the loss's forward and backward passes with ``torch.compile`` (the first updates
             then take the compilation's time; the results are those of the eager update up to float rounding,
-            and random ops draw what they would draw eagerly: ``COMPILE_KWARGS``). After ``GUARDED_UPDATES``
-            updates in this process, the compiled passes run without re-checking torch.compile's guards on
-            batches laid out as the ones they were warmed up on (see :meth:`update`), unless ``skip_guards``
-            is false.
-        skip_guards: let compiled updates skip the guards after the warm-up (no effect on eager updates).
+            and random ops draw what they would draw eagerly: ``COMPILE_KWARGS``).
+        skip_guards: with ``compile``, check torch.compile's guards only on the first ``GUARDED_CALLS`` updates
+            of each batch layout in this process (:class:`SkipGuardsAfterWarmup`); false: on every update.
         cudagraphs: record the whole update (losses, both optimiser steps, target update) as one CUDA graph
             after ``CUDAGRAPH_WARMUP`` eager updates and replay it (``tensordict.nn.CudaGraphModule``); the
             learning rates become device tensors, so the schedule still reaches the replayed steps. Needs the
@@ -104,14 +147,17 @@ class DDPGLearner:
         self.update_order, self.final_lr_scale = update_order, final_lr_scale
         self.total_frames, self.init_random_frames = total_frames, init_random_frames
         self.updates, self.cudagraphs, self.compiled = 0, cudagraphs, compile
-        # Compiled updates made in this process, and the batch layout they were made on (update()).
-        self.guarded_updates, self._warm_layout, self.skip_guards = 0, None, skip_guards
         self._frames = 0  # where the learning-rate schedule stands (set_frames)
         self._modes = ModeSwitch(actor, critic)
         # A loss may declare that its actor (and the targets) step once every few critic steps (TD3's delay).
         self.actor_delay = int(getattr(loss, "actor_delay", 1))
         # The two halves (sequential) or the whole (joint) loss, compiled or not.
-        wrap = partial(torch.compile, **COMPILE_KWARGS) if compile else (lambda f: f)
+        def wrap(fn):
+            if not compile:
+                return fn
+            compiled = torch.compile(fn, **COMPILE_KWARGS)
+            return SkipGuardsAfterWarmup(compiled) if skip_guards and not cudagraphs else compiled
+
         if update_order == "joint":
             self._joint = wrap(loss)
         else:
@@ -145,36 +191,11 @@ class DDPGLearner:
             0-dim tensors ``loss/critic``, ``loss/actor`` (on updates that step the actor) and ``train/q_mean``
             (the critic's mean estimate on the batch, over the twins of a loss that has several).
         """
-        step = self._updates[self.updates % self.actor_delay == 0]
-        if self._skips_guards(batch):
-            # torch.compile checks some 2000 guards (every parameter, buffer and module flag the losses read)
-            # before each compiled pass: about 1 ms of a ~8 ms update. After the warm-up nothing they check
-            # changes (the same modules and modes each time, and _skips_guards checks the batch's layout),
-            # so only the guards that tell the compiled variants apart run.
-            with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
-                stats, td_error = step(batch)
-        else:
-            stats, td_error = step(batch)
+        stats, td_error = self._updates[self.updates % self.actor_delay == 0](batch)
         self.updates += 1
         # Where a prioritized buffer reads each transition's new priority (update_tensordict_priority).
         batch.set(PRIORITY_KEY, td_error)
         return stats
-
-    def _skips_guards(self, batch: TensorDictBase) -> bool:
-        """Whether this compiled update may skip torch.compile's guards: after ``GUARDED_UPDATES`` guarded ones
-        in this process (every variant compiled: a delayed actor's, a lazily built estimator's), on a batch
-        laid out as all of theirs were (size and entries). Never for eager or CUDA-graph updates."""
-        if not (self.compiled and self.skip_guards) or self.cudagraphs:
-            return False
-        layout = (batch.batch_size, frozenset(batch.keys(True, True)))
-        if self.guarded_updates < GUARDED_UPDATES:
-            self.guarded_updates += 1
-            if self._warm_layout is None:
-                self._warm_layout = layout
-            elif layout != self._warm_layout:  # warmed up on several layouts: keep checking every time
-                self._warm_layout = False
-            return False
-        return layout == self._warm_layout
 
     def read(self, stats: Sequence[dict[str, torch.Tensor]]) -> dict[str, list[float]]:
         """The values of the last ``len(stats)`` updates' outputs, in one transfer from the device.

@@ -11,7 +11,7 @@ import torch
 
 from ddpg_trl.checkpoint import load_checkpoint
 from ddpg_trl.collector import STEP_KEY
-from ddpg_trl.learner import GUARDED_UPDATES
+from ddpg_trl.learner import GUARDED_CALLS, SkipGuardsAfterWarmup
 from ddpg_trl.metrics import read_metrics
 from tests.conftest import TINY, build, compose_config, fill, run_module, update
 
@@ -172,14 +172,34 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, task, ove
     batch = fill(eager)
     # Past the warm-up the compiled passes skip torch.compile's guards, except on a batch of another size:
     # the numbers stay the eager ones all along, the odd-sized batch's included.
-    batches = [batch] * (GUARDED_UPDATES + 2) + [batch[: len(batch) // 2], batch, batch]
+    batches = [batch] * (GUARDED_CALLS + 2) + [batch[: len(batch) // 2], batch, batch]
     for i, b in enumerate(batches):
         one, other = update(eager.learner, b.clone()), update(compiled.learner, b.clone())
         assert one == pytest.approx(other, rel=1e-3, abs=1e-5), f"update {i} (batch of {len(b)})"
-    assert compiled.learner.guarded_updates == GUARDED_UPDATES
     for net in ("actor", "critic"):
         for p, q in zip(getattr(eager.learner, net).parameters(), getattr(compiled.learner, net).parameters()):
             assert torch.allclose(p, q, atol=1e-4), net
+
+
+def test_a_compiled_function_past_its_guard_warm_up_still_answers_inputs_it_was_not_made_for():
+    """Skipping torch.compile's guards must not run a graph on inputs it was not made for: a batch of another
+    size or with another entry (a layout not warmed up), or of another dtype (same layout: torch refuses to run
+    it without its guards), is computed as the eager function computes it, before and after the warm-up."""
+    from tensordict import TensorDict
+
+    def f(td):
+        return td["x"].sum(-1) * 2 + (td["y"].sum(-1) if "y" in td.keys() else 0)
+
+    def batch(n=4, dtype=torch.float32, **more):
+        return TensorDict({"x": torch.ones(n, 3, dtype=dtype), **more}, [n])
+
+    step = SkipGuardsAfterWarmup(torch.compile(f, dynamic=False), warmup=2)
+    inputs = [batch()] * 4 + [batch(2), batch(y=torch.ones(4, 3)), batch(dtype=torch.float64), batch()]
+    for td in inputs:
+        out = step(td)
+        assert out.dtype == td["x"].dtype and torch.equal(out, f(td)), dict(td.items())
+    # the first layout skipped the guards on its 3rd and 4th calls, then warmed up again after the float64 batch
+    assert sorted(step.guarded_calls.values()) == [1, 1, 2]
 
 
 def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
