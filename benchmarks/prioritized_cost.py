@@ -37,7 +37,8 @@ def main() -> None:
         for experiment in args.experiments:
             for buffer, overrides in BUFFERS.items():
                 # ddpg_trl_fps sets init_random_frames to the warm-up, for TD3's 10k as for the others
-                run = ddpg_trl_fps([f"experiment={experiment}", *overrides], args.frames, args.warmup)
+                run = ddpg_trl_fps([f"experiment={experiment}", "threads=1", *overrides], args.frames,
+                                   args.warmup)
                 fps[experiment][buffer].append(round(run, 1))
         print(json.dumps({"round": round_, "fps": fps}), flush=True)
 

@@ -22,6 +22,7 @@ Writes ``benchmarks/results/throughput.json`` and prints it as its last line.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import statistics
@@ -37,7 +38,8 @@ from _common import write_result  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 TASK = ("cartpole", "swingup")
 
-# name -> overrides of `python -m ddpg_trl.train +task=cartpole_swingup`
+# name -> overrides of `python -m ddpg_trl.train +task=cartpole_swingup`; without threads=N, the default
+# (threads=auto: every core, up to 4, for a run alone)
 VARIANTS = {
     "paper": ["experiment=paper"],
     "modern": ["experiment=modern"],
@@ -45,8 +47,12 @@ VARIANTS = {
     "modern_plus": ["experiment=modern_plus"],
     # what a run that learns for 50k frames or more gets by default (compile=auto; this budget is shorter)
     "paper compile=true": ["experiment=paper", "compile=true"],
+    "modern compile=true": ["experiment=modern", "compile=true"],
     "modern_ln compile=true": ["experiment=modern_ln", "compile=true"],
-    "modern threads=2": ["experiment=modern", "threads=2"],
+    # one torch thread: the default before threads=auto, and what each job of a sweep gets
+    "paper compile=true threads=1": ["experiment=paper", "compile=true", "threads=1"],
+    "modern threads=1": ["experiment=modern", "threads=1"],
+    "modern_ln compile=true threads=1": ["experiment=modern_ln", "compile=true", "threads=1"],
     "modern num_envs=2": ["experiment=modern", "collector.num_envs=2"],
     "modern num_envs=4": ["experiment=modern", "collector.num_envs=4", "collector.frames_per_batch=20"],
     "modern num_envs=8": ["experiment=modern", "collector.num_envs=8", "collector.frames_per_batch=40"],
@@ -57,6 +63,23 @@ VARIANTS = {
     "modern distributed (torch)": ["experiment=modern", "collector=distributed_torch"],
 }
 PRESETS = ("paper", "modern", "modern_ln", "modern_plus")
+
+
+def default_threads() -> int:
+    """The torch threads a run alone gets by default here (``threads=auto``)."""
+    from ddpg_trl.config import torch_threads
+
+    return torch_threads("auto")
+
+
+def limit_key(variant: str) -> str | None:
+    """The limit a variant is held to: its preset's at its torch threads ("paper threads=2"); None for a
+    collector variant, which the limit of one in-process update per frame does not describe."""
+    preset, *rest = variant.split()
+    if preset not in PRESETS or any(w != "compile=true" and not w.startswith("threads=") for w in rest):
+        return None
+    threads = next((w for w in rest if w.startswith("threads=")), f"threads={default_threads()}")
+    return f"{preset} {threads}"
 
 
 def ddpg_trl_fps(overrides: list[str], frames: int, warmup: int) -> float:
@@ -321,30 +344,35 @@ def main() -> None:
     parser.add_argument("--result", default="throughput", help="results/RESULT.json (a subset of the variants "
                                                                   "under a name of its own)")
     args = parser.parse_args()
+    if not args.no_peer and importlib.util.find_spec("stable_baselines3") is None:  # before any round, not after one
+        parser.error('the peer needs Stable-Baselines3: pip install -e ".[bench]" (or pass --no-peer)')
 
     fps: dict[str, list[float]] = {name: [] for name in args.variants}
     peer = {"sb3 default threads": [], "sb3 threads=1": []} if not args.no_peer else {}
-    limits: dict[str, list[dict]] = {p: [] for p in PRESETS if p in args.variants}
+    limits: dict[str, list[dict]] = {k: [] for k in map(limit_key, args.variants) if k}
     for round_ in range(args.rounds):  # alternating: each round measures everything once
-        for preset in limits:
-            limits[preset].append(limit_fps(preset))
+        for key in limits:
+            preset, threads = key.split()
+            limits[key].append(limit_fps(preset, int(threads.split("=")[1])))
         for name in args.variants:
             fps[name].append(round(ddpg_trl_fps(VARIANTS[name], args.frames, args.warmup), 1))
         for name, values in peer.items():
             values.append(round(sb3_fps(args.frames, args.warmup, 1 if "threads=1" in name else None), 1))
         print(json.dumps({"round": round_, "fps": fps, "peer": peer}), flush=True)
 
-    breakdown = {p: breakdown_ms(VARIANTS[p]) for p in PRESETS if p in args.variants}
+    # each preset's as a full run gets it (compile=auto compiles where the preset does, threads=auto)
+    breakdown = {p: breakdown_ms(VARIANTS[p], threads=default_threads())
+                 for p in PRESETS if p in {v.split()[0] for v in args.variants}}
     med = {name: statistics.median(v) for name, v in {**fps, **peer}.items()}
     result = {"task": "cartpole_swingup", "frames": args.frames, "warmup": args.warmup, "rounds": args.rounds,
               "fps": fps, "peer": peer,
               "limit": {p: {"rounds": v, "limit_fps": statistics.median(r["limit_fps"] for r in v)}
                         for p, v in limits.items()}}
     # each round's own ratio, so the machine's drift between rounds cancels
-    # a preset's limit also bounds its compiled variant (the same update, one thread)
-    result["ratio_to_limit"] = {name: [round(f / r["limit_fps"], 3) for f, r in zip(fps[name], limits[p])]
-                                for p in limits for name in (p, f"{p} compile=true") if name in fps}
-    if peer and "modern" in fps:
+    # a preset's limit also bounds its compiled variant (the same update, the same threads)
+    result["ratio_to_limit"] = {name: [round(f / r["limit_fps"], 3) for f, r in zip(fps[name], limits[key])]
+                                for name in fps if (key := limit_key(name))}
+    if peer and any(name.startswith("modern") for name in fps):
         result["ratio_to_sb3"] = {
             name: [round(f / s, 3) for f, s in zip(fps[name], peer["sb3 default threads"])]
             for name in fps if name.startswith("modern")}
@@ -353,8 +381,9 @@ def main() -> None:
             for name in fps if name.startswith("modern")}
     result["median_fps"] = {k: round(v, 1) for k, v in med.items()}
     result["breakdown_ms_per_frame"] = breakdown
-    result["note"] = ("frames/s of the learning phase with one gradient step per frame; ddpg_trl at threads=1 (its "
-                      "default) unless the variant says otherwise")
+    result["default_threads"] = default_threads()
+    result["note"] = ("frames/s of the learning phase with one gradient step per frame; ddpg_trl at its default "
+                      "threads=auto (default_threads here) unless the variant says otherwise")
     write_result(args.result, result, script="throughput.py")
 
 

@@ -41,6 +41,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from ddpg_trl.config import torch_threads
 from ddpg_trl.envs import TrainEnvFactory
 from ddpg_trl.loss import trained_parameters
 from ddpg_trl.metrics import MetricsWriter
@@ -107,7 +108,8 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
         ...     cfg = compose("config", ["+task=cartpole_swingup", "run_dir=/tmp/run"])
         >>> build_trainer(cfg).train()                                                   # doctest: +SKIP
     """
-    torch.set_num_threads(cfg.threads)
+    workers = cfg.collector.get("num_collectors")  # a distributed collector's processes, each on a core
+    torch.set_num_threads(torch_threads(cfg.threads, other_processes=workers or 0))
     # Adam's second moments and the slowly moving targets drift into subnormal floats, which make CPU
     # updates several times slower as a run goes on; flushing them to zero costs no accuracy that matters.
     torch.set_flush_denormal(True)
@@ -115,7 +117,7 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     run_dir = Path(cfg.run_dir)
 
     make_env = instantiate(cfg.env)
-    num_envs, workers = cfg.collector.get("num_envs", 1), cfg.collector.get("num_collectors")
+    num_envs = cfg.collector.get("num_envs", 1)
     # A factory per worker of a multi-worker collector (one otherwise), each with envs of its own seeds.
     factories = [TrainEnvFactory(make_env, seed=cfg.seed + k * num_envs, num_envs=num_envs)
                  for k in range(workers or 1)]

@@ -60,7 +60,9 @@ class TrainConfig:
     checkpoint_every: int = 50_000  # frames between checkpoints (one is always written at the end)
     checkpoint_keep: int = 3  # checkpoint files kept, newest first (0: every one)
     device: str = "cpu"
-    threads: int = 1  # torch intra-op threads; on small CPUs, 1 avoids collector/learner contention
+    # torch intra-op threads: a count, or "auto" (every core this process may use, up to AUTO_THREADS_MAX, in a
+    # run of its own; 1 in each job of a sweep, whose launcher runs a job per core; see torch_threads)
+    threads: Any = "auto"
     # torch.compile the update and the acting policy: true, false or "auto" (true for runs that learn for at
     # least COMPILE_MIN_FRAMES frames, where the first compilation pays for itself)
     compile: Any = "auto"
@@ -101,14 +103,70 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0))
 
 
-def _parallel_jobs(threads: int) -> int:
-    # Jobs of a local sweep that fit the cores this process may use, at `threads` torch threads each.
-    return max(1, _cores() // max(1, int(threads)))
+# threads=auto's most threads for a run of its own: measured only on 2 cores, where the second thread made the
+# modern presets' updates about 1.3x faster (benchmarks/README.md#torch-threads); networks this small gain little
+# from many more.
+AUTO_THREADS = "auto"
+AUTO_THREADS_MAX = 4
+THREADS_ERROR = "threads must be a positive number of torch threads or auto, got {!r}"
 
 
-def _cores_per_job(threads: int) -> int:
+def _threads_valid(threads) -> bool:
+    return threads == AUTO_THREADS or (type(threads) is int and threads > 0)
+
+
+def _sweep_job() -> bool:
+    # Whether this process runs one job of a Hydra multirun (then its launcher runs other jobs beside it).
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+def _job_threads(threads) -> int:
+    # The torch threads of one job of a sweep: threads=auto gives each job one, so a job per core fits.
+    return 1 if threads == AUTO_THREADS else int(threads)
+
+
+def torch_threads(threads, other_processes: int = 0) -> int:
+    """The torch threads a training process runs for ``threads``.
+
+    Args:
+        threads: a positive count, used as it is, or ``"auto"``: in a run of its own every core this process
+            may use (its CPU affinity) less ``other_processes``, at least 1 and at most ``AUTO_THREADS_MAX``;
+            in a job of a sweep, 1 (the launchers run as many jobs at once as there are cores).
+        other_processes: processes of this run that need a core of their own (a distributed collector's
+            workers).
+
+    Raises:
+        ConfigError: when ``threads`` is neither.
+
+    Example:
+        >>> torch_threads(3), torch_threads("auto") >= 1
+        (3, True)
+    """
+    if not _threads_valid(threads):
+        raise ConfigError(THREADS_ERROR.format(threads))
+    if threads != AUTO_THREADS:
+        return threads
+    if _sweep_job():
+        return 1
+    return max(1, min(AUTO_THREADS_MAX, _cores() - other_processes))
+
+
+def _parallel_jobs(threads) -> int:
+    # Jobs of a local sweep that fit the cores this process may use, at their torch threads each.
+    return max(1, _cores() // max(1, _job_threads(threads)))
+
+
+def _cores_per_job(threads) -> int:
     # The cores a Ray task asks for: its torch threads, but never more than there are (it would never start).
-    return max(1, min(int(threads), _cores()))
+    return max(1, min(_job_threads(threads), _cores()))
+
+
+def _explicit_threads(threads):
+    # A count the user set, or None for auto (then a multi-process collector leaves a core to each worker).
+    return None if threads == AUTO_THREADS else int(threads)
 
 
 # Frames of learning (total_frames - init_random_frames) from which compile=auto compiles: compiled, the update and
@@ -138,7 +196,8 @@ def _repeated(reward_range, *repeats):
 
 for _name, _resolver in (("ddpg_trl.wandb_offline", _wandb_offline), ("ddpg_trl.repeated", _repeated),
                          ("ddpg_trl.parallel_jobs", _parallel_jobs), ("ddpg_trl.cores", _cores),
-                         ("ddpg_trl.cores_per_job", _cores_per_job), ("ddpg_trl.compiled", _compiled)):
+                         ("ddpg_trl.cores_per_job", _cores_per_job), ("ddpg_trl.compiled", _compiled),
+                         ("ddpg_trl.job_threads", _job_threads), ("ddpg_trl.explicit_threads", _explicit_threads)):
     if not OmegaConf.has_resolver(_name):
         OmegaConf.register_new_resolver(_name, _resolver)
 
@@ -168,7 +227,7 @@ def validate(cfg) -> None:
         (cfg.eval_episodes > 0, "eval_episodes must be positive"),
         (cfg.checkpoint_every > 0, "checkpoint_every must be positive"),
         (cfg.checkpoint_keep >= 0, f"checkpoint_keep must be >= 0 (0 keeps every checkpoint), got {cfg.checkpoint_keep}"),
-        (cfg.threads > 0, "threads must be positive"),
+        (_threads_valid(cfg.threads), THREADS_ERROR.format(cfg.threads)),
         (cfg.compile in COMPILE_MODES, COMPILE_MODE_ERROR.format(cfg.compile)),
         (cfg.n_steps >= 1, f"n_steps must be >= 1, got {cfg.n_steps}"),
     ]

@@ -26,7 +26,7 @@ import yaml  # PyYAML comes with omegaconf; config.yaml is plain, resolved YAML
 
 from ddpg_trl.baselines import PAPER_NORMALISED, planner_returns
 from ddpg_trl.metrics import read_metrics
-from ddpg_trl.versions import MACHINE_FIELDS, PACKAGES, read_versions
+from ddpg_trl.versions import MACHINE_FIELDS, PACKAGES, RUN_FIELDS, read_versions
 
 RESAMPLES = 10_000  # bootstrap resamples of the seeds, for the table and the curve bands
 LEVEL = 0.95
@@ -713,16 +713,16 @@ def _section_runs(runs: list[Run], skipped: list[str]) -> str:
 def _section_software(runs: list[Run]) -> str:
     """Each package's versions and the processors over the runs, with how many runs used each (a resumed run may
     count twice)."""
-    counts: dict[str, dict[str, int]] = {name: {} for name in (*PACKAGES, *MACHINE_FIELDS)}
+    counts: dict[str, dict[str, int]] = {name: {} for name in (*PACKAGES, *MACHINE_FIELDS, *RUN_FIELDS)}
     for run in runs:
         for name in counts:
             for version in {str(v.get(name, "not recorded")) for v in run.versions} or {"not recorded"}:
                 counts[name][version] = counts[name].get(version, 0) + 1
     rows = [[name, ", ".join(f"{v} ({n} runs)" if len(found) > 1 else v for v, n in sorted(found.items()))]
             for name, found in counts.items()]
-    intro = ("The versions and the processor each run recorded in its `versions.json`; where runs differ, the "
-             "number of runs with each follows it. The same software and seed on another processor can give other "
-             "numbers once learning starts.")
+    intro = ("The versions, the processor and the torch threads each run recorded in its `versions.json`; where "
+             "runs differ, the number of runs with each follows it. The same software and seed on another processor "
+             "can give other numbers once learning starts.")
     return "\n\n".join(["## Software", intro, _table(["package", "version"], rows)])
 
 

@@ -68,8 +68,9 @@ def _main(cfg: DictConfig) -> float:
         print(f"restarting {run_dir}: it stopped before its first checkpoint")
     run_dir.mkdir(parents=True, exist_ok=True)
     Path(run_dir, "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    trainer = build_trainer(cfg)  # sets the torch threads that versions.json records
     record_versions(run_dir, 0)
-    return _run(build_trainer(cfg), run_dir)
+    return _run(trainer, run_dir)
 
 
 def resume(path: str, overrides: list[str], finished_ok: bool = False, state: dict | None = None) -> float:

@@ -1,8 +1,8 @@
 """The software a result came from: the versions of Python and of the packages that change the numbers, and
-the processor they ran on.
+the processor they ran on, with how many torch threads.
 
 Every run writes them to ``RUN_DIR/versions.json`` when it starts (and adds an entry when it resumes under
-different versions or on another processor), the report prints them, and the benchmarks put them in their
+different versions, on another processor or with other threads), the report prints them, and the benchmarks put them in their
 result files. ``benchmarks/constraints.txt`` pins the versions of the committed results. The processor is
 there because the same software and seed on another CPU can give a run that is the same at first and drifts
 apart once learning starts: torch's kernels, and the code ``torch.compile`` generates, are chosen for the CPU's
@@ -20,6 +20,9 @@ from pathlib import Path
 PACKAGES = ("python", "torch", "torchrl", "tensordict", "mujoco", "dm_control", "gymnasium", "numpy", "hydra-core")
 # The processor: its model and the vector instruction set torch's CPU kernels were chosen for.
 MACHINE_FIELDS = ("cpu", "torch_cpu_kernels")
+# How the run used it: torch's intra-op threads (threads=auto picks them per machine). In a check of 3000-frame
+# runs on 1 and 2 threads the paper preset's numbers differed from the first logged losses on; modern's were the same.
+RUN_FIELDS = ("torch_threads",)
 VERSIONS_FILE = "versions.json"
 
 
@@ -70,8 +73,9 @@ def record_versions(run_dir: str | Path, frames: int) -> str | None:
     there.
 
     The file holds a list of ``{"frames": F, "versions": {...}}``, one entry per start, or per resume under
-    other versions or on another processor, from frame ``F`` on; ``versions`` holds :data:`PACKAGES` and
-    :data:`MACHINE_FIELDS` (runs recorded before the processor was lack the latter).
+    other versions, on another processor or with other torch threads, from frame ``F`` on; ``versions`` holds
+    :data:`PACKAGES`, :data:`MACHINE_FIELDS` and :data:`RUN_FIELDS` (runs recorded before the processor or the
+    threads were lack those). Call it once the run's torch threads are set.
 
     Args:
         run_dir: the run directory.
@@ -85,7 +89,9 @@ def record_versions(run_dir: str | Path, frames: int) -> str | None:
     """
     path = Path(run_dir) / VERSIONS_FILE
     entries = read_versions(run_dir)
-    current = {**software_versions(), **machine_fingerprint()}
+    import torch
+
+    current = {**software_versions(), **machine_fingerprint(), "torch_threads": torch.get_num_threads()}
     if entries and entries[-1]["versions"] == current:
         return None
     path.write_text(json.dumps([*entries, {"frames": frames, "versions": current}], indent=2) + "\n")
@@ -94,7 +100,8 @@ def record_versions(run_dir: str | Path, frames: int) -> str | None:
     before = entries[-1]["versions"]
     changed = [f"{name} {before.get(name, 'not recorded')} -> {version}" for name, version in current.items()
                if before.get(name) != version]
-    return f"this run continues under other software or on another processor than it ran with: {', '.join(changed)}"
+    return ("this run continues under other software, on another processor or at another thread count than it "
+            f"ran with: {', '.join(changed)}")
 
 
 def read_versions(run_dir: str | Path) -> list[dict]:

@@ -6,7 +6,9 @@ import os
 import pytest
 import torch
 
+from ddpg_trl.config import torch_threads
 from ddpg_trl.metrics import read_metrics
+from ddpg_trl.versions import read_versions
 from tests.conftest import TINY, needs_ray, run_module
 
 
@@ -69,6 +71,8 @@ def test_logger_backends(tmp_path, logger, produced):
 def test_dm_control_task_runs_end_to_end(tmp_path):
     proc, run_dir = _train(tmp_path, "+task=cartpole_swingup", "eval_every=300")
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # a run alone, at threads=auto: every core (up to AUTO_THREADS_MAX), recorded with the run's versions
+    assert read_versions(run_dir)[0]["versions"]["torch_threads"] == torch_threads("auto")
     evals = [r for r in read_metrics(run_dir) if "eval/return_mean" in r]
     assert [r["frames"] for r in evals] == [0, 300]
     assert all(0 <= r["eval/return_mean"] <= 1000 for r in evals)
@@ -91,6 +95,8 @@ def test_multirun_sweep_gives_each_run_its_directory(tmp_path, launcher, banner)
     assert runs == ["pendulum_seed0_0", "pendulum_seed1_1"]
     seeds = [json.loads(line)["frames"] for line in (tmp_path / "sweep" / runs[1] / "metrics.jsonl").open()]
     assert seeds[-1] == 300  # each job ran to the end
+    # threads=auto: one torch thread per job, as the launcher runs a job per core
+    assert [read_versions(tmp_path / "sweep" / run)[0]["versions"]["torch_threads"] for run in runs] == [1, 1]
 
 
 def test_the_progress_bar_ends_on_the_final_evaluation(tmp_path):

@@ -1,5 +1,6 @@
 """Composition: every task x preset builds real components; overrides, typos, and user components."""
 
+import os
 
 import pytest
 import torch
@@ -7,7 +8,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 from omegaconf.errors import ConfigKeyError
 
-from ddpg_trl.config import ConfigError, available_tasks, validate
+from ddpg_trl.config import AUTO_THREADS_MAX, ConfigError, available_tasks, torch_threads, validate
 from ddpg_trl.networks import BatchNorm
 from tests.conftest import build, compose_config, fill
 
@@ -109,7 +110,8 @@ def test_typos_fail_at_composition_naming_the_key(override, key):
     ("target_update.tau=1.5", "target_update.tau"), ("target_update.tau=0", "target_update.tau"),
     ("loss.gamma=1.2", "loss.gamma"), ("optim.critic.lr=0", "optim.critic.lr"),
     ("optim.actor.lr=-1e-4", "optim.actor.lr"), ("buffer.batch_size=2000000", "buffer.batch_size"),
-    ("total_frames=0", "total_frames"),
+    ("total_frames=0", "total_frames"), ("threads=0", "threads"), ("threads=two", "threads"),
+    ("threads=1.5", "threads"),
 ])
 def test_impossible_values_are_refused(override, words):
     cfg = compose_config(["+task=cartpole_swingup", override])
@@ -159,3 +161,16 @@ def test_memmap_buffer_stores_transitions_on_disk_in_the_run_directory(tmp_path)
     assert batch.batch_size == (64,)
     files = list((tmp_path / "run" / "replay_buffer").rglob("*.memmap"))
     assert files and sum(f.stat().st_size for f in files) > 0
+
+
+def test_threads_auto_gives_a_run_alone_every_core_and_a_count_stays_as_set():
+    """threads=auto (the default) puts every core this process may use to work, up to AUTO_THREADS_MAX, less
+    those a distributed collector's workers take; a count is used as given. (Each job of a sweep gets one:
+    tests/test_cli.py's sweep test.)"""
+    cores = len(os.sched_getaffinity(0))
+    assert compose_config(["+task=cartpole_swingup"]).threads == "auto"
+    assert torch_threads("auto") == min(cores, AUTO_THREADS_MAX)
+    assert torch_threads("auto", other_processes=cores) == 1  # never fewer than one
+    assert torch_threads(3) == 3
+    with pytest.raises(ConfigError, match="threads must be a positive number of torch threads or auto, got 0"):
+        torch_threads(0)

@@ -18,9 +18,12 @@ from tests.conftest import REPO, build, run_module
 
 # Paper preset (batch norm, OU noise) on small networks; 1000-step episodes, so checkpoints at 800 and
 # 1600 fall inside episodes and the simulator state has to travel with them.
+# threads=1: threads=auto gives a run alone every core and a sweep's job one, and the paper preset's numbers
+# depend on the count; the runs compared here include both kinds.
 ARGS = ["+task=cartpole_swingup", "total_frames=2400", "init_random_frames=300", "eval_every=800",
         "eval_episodes=1", "checkpoint_every=800", "progress=false", "buffer.batch_size=16",
-        "trainer.log_every=200", "network.hidden_sizes=[32,32]", "logger=none", "buffer.storage.max_size=1000"]
+        "trainer.log_every=200", "network.hidden_sizes=[32,32]", "logger=none", "buffer.storage.max_size=1000",
+        "threads=1"]
 
 
 def _comparable(run_dir: Path) -> list[dict]:

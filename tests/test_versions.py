@@ -64,3 +64,15 @@ def test_the_benchmark_constraints_pin_every_recorded_package():
             pins[name.lower().replace("_", "-")] = version
     for package in PACKAGES[1:]:  # all but the interpreter
         assert package.replace("_", "-") in pins, f"{package} is not pinned"
+
+
+def test_a_run_records_its_torch_threads_and_a_resume_on_another_count_says_so(tmp_path):
+    """threads=auto picks the count per machine, and the paper preset's numbers depend on it, so a run names it
+    and a resume at another count says so."""
+    torch.set_num_threads(1)
+    record_versions(tmp_path, 0)
+    assert read_versions(tmp_path)[0]["versions"]["torch_threads"] == 1
+    torch.set_num_threads(2)
+    note = record_versions(tmp_path, 20_000)
+    assert note is not None and "torch_threads 1 -> 2" in note and "mujoco" not in note
+    assert [e["frames"] for e in read_versions(tmp_path)] == [0, 20_000]

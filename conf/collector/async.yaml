@@ -7,7 +7,7 @@ frames_per_batch: 10      # env steps per batch the worker hands over
 total_frames: ${total_frames}
 init_random_frames: ${init_random_frames}
 device: ${device}
-num_threads: ${threads}        # torch threads of the training process (TorchRL would set one per worker)
+num_threads: ${ddpg_trl.explicit_threads:${threads}}  # the trainer's torch threads; auto (null): TorchRL leaves the worker a core
 num_envs: 1               # envs the worker steps as one batch
 policy_sync_every: 50     # updates between sending the policy's weights to the worker
 weight_sync_schemes:

@@ -4,7 +4,7 @@
 # requeued (up to max_num_timeout times) and continues where it stopped.
 defaults:
   - submitit_slurm
-cpus_per_task: ${threads}
+cpus_per_task: ${ddpg_trl.job_threads:${threads}}  # threads=auto: one
 timeout_min: 1440
 signal_delay_s: 120
 max_num_timeout: 20
