@@ -215,8 +215,8 @@ def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
     assert compiled("compile=false", "total_frames=60000") == (False, False)
     assert compiled("obs=pixels", "total_frames=60000") == (True, True)  # the paper's conv nets: faster compiled
     assert compiled("obs=pixels", "total_frames=300", "compile=true") == (True, True)
-    assert compiled("experiment=modern", "total_frames=60000") == (False, False)  # measured slower compiled
-    assert compiled("experiment=modern", "obs=pixels", "total_frames=60000") == (False, False)
+    assert compiled("experiment=modern", "total_frames=60000") == (True, True)  # faster compiled at two threads
+    assert compiled("experiment=modern", "obs=pixels", "total_frames=60000") == (True, True)  # follows states
     assert compiled("experiment=td3", "total_frames=60000") == (False, False)  # measured slower compiled
     assert compiled("experiment=modern_plus", "total_frames=60000") == (True, True)  # LayerNorm: faster compiled
 

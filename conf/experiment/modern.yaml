@@ -7,7 +7,7 @@ defaults:
   - _self_
   - optional /experiment/obs@_global_: modern_${obs}   # DrQ-v2's conventions from pixels
   - override /exploration: gaussian
-compile: false   # compiled, its training loop ran slower (benchmarks/README.md#compiling-the-update)
+compile: auto   # at two torch threads its compiled runs were 1.25x faster (benchmarks/README.md#torch-threads-threadsauto)
 network:
   hidden_sizes: [256, 256]
   batch_norm: false
