@@ -103,9 +103,9 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0))
 
 
-# threads=auto's most threads for a run of its own: measured only on 2 cores, where the second thread made the
-# modern presets' updates about 1.3x faster (benchmarks/README.md#torch-threads); networks this small gain little
-# from many more.
+# threads=auto's most threads for a run of its own. Measured only on 2 cores, where a run alone ran 1.17-1.40x
+# faster at two threads than at one (benchmarks/README.md#torch-threads-threadsauto); the cap keeps networks this
+# small from spreading over every core of a large machine, untested there.
 AUTO_THREADS = "auto"
 AUTO_THREADS_MAX = 4
 THREADS_ERROR = "threads must be a positive number of torch threads or auto, got {!r}"

@@ -7,4 +7,4 @@ noise_std: 0.3          # control noise, as a fraction of each control's half ra
 temperature: 0.1        # softmax temperature, as a fraction of the sampled costs' spread (median - min)
 iterations: 1           # sampling rounds per executed step
 seed: ${seed}
-threads: ${threads}     # rollout threads: the command's threads= (1 unless given)
+threads: ${ddpg_trl.job_threads:${threads}}     # rollout threads: the command's threads= (1 for the default, auto)

@@ -41,7 +41,7 @@ from ddpg_trl.baselines.costs import COSTS, make_cost
 from ddpg_trl.baselines.dynamics import MujocoDynamics
 from ddpg_trl.baselines.ilqg import ilqg
 from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
-from ddpg_trl.config import check_task_argument, config_dir
+from ddpg_trl.config import check_task_argument, config_dir, torch_threads
 from ddpg_trl.versions import software_versions
 
 DEFAULT_EPISODES = 10
@@ -307,7 +307,7 @@ def measure_planner(overrides: list[str], chosen: bool, episodes: int) -> dict:
     planner = instantiate(OmegaConf.create(settings))
     require_costs([cfg.task_name])
     check_cost(planner, COSTS[cfg.task_name])  # before the environment is built
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(torch_threads(cfg.threads))
     seed_everything(cfg.seed)
     env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)
     try:

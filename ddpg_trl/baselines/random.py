@@ -31,7 +31,7 @@ from torchrl.envs import EnvBase
 
 from ddpg_trl.baselines import RANDOM_RETURNS_FILE, command_arguments, one_line_error
 from ddpg_trl.builder import EVAL_SEED_OFFSET, seed_everything
-from ddpg_trl.config import available_tasks, check_task_argument, config_dir
+from ddpg_trl.config import available_tasks, check_task_argument, config_dir, torch_threads
 from ddpg_trl.versions import software_versions
 
 DEFAULT_EPISODES = 10
@@ -83,7 +83,7 @@ def measure_random(cfg: DictConfig, episodes: int = DEFAULT_EPISODES) -> dict:
         >>> measure_random(cfg, episodes=2)["episodes"]
         2
     """
-    torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(torch_threads(cfg.threads))
     seed_everything(cfg.seed)
     # The evaluation env's seed, so the random policy starts from the states a trained policy is tested on.
     env = instantiate(cfg.env)(seed=cfg.seed + EVAL_SEED_OFFSET)
