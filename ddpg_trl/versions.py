@@ -21,7 +21,8 @@ PACKAGES = ("python", "torch", "torchrl", "tensordict", "mujoco", "dm_control", 
 # The processor: its model and the vector instruction set torch's CPU kernels were chosen for.
 MACHINE_FIELDS = ("cpu", "torch_cpu_kernels")
 # How the run used it: torch's intra-op threads (threads=auto picks them per machine). In a check of 3000-frame
-# runs on 1 and 2 threads the paper preset's numbers differed from the first logged losses on; modern's were the same.
+# runs on 1 and 2 threads the paper preset's numbers differed from the first logged losses on; modern's were the
+# same. modern_ln's 30k-frame README run differed too.
 RUN_FIELDS = ("torch_threads",)
 VERSIONS_FILE = "versions.json"
 
