@@ -23,7 +23,7 @@ eval_every: 10_000
 eval_episodes: 5
 checkpoint_every: 50_000
 device: cpu
-threads: auto   # torch threads: N, or auto (every core, up to 4, for a run alone; 1 per job in a sweep)
+threads: auto   # torch threads: N, or auto (OMP_NUM_THREADS or every core, up to 4, for a run alone; 1 per job in a sweep)
 compile: auto   # torch.compile the update and the acting policy: true | false | auto (true when a run learns for 50k frames or more)
 progress: true
 checkpoint_keep: 3       # checkpoint files kept, newest first (0: every one)

@@ -103,6 +103,13 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0))
 
 
+def _omp_threads() -> Optional[int]:
+    # OMP_NUM_THREADS as a count, when set to one: the convention torch, test runners and cluster schedulers use
+    # to share a machine's cores out. A value torch itself would ignore (not a positive count) is ignored too.
+    first = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
+    return int(first) if first.isdigit() and int(first) > 0 else None
+
+
 # threads=auto's most threads for a run of its own. Measured only on 2 cores, where a run alone ran 1.17-1.40x
 # faster at two threads than at one (benchmarks/README.md#torch-threads-threadsauto); the cap keeps networks this
 # small from spreading over every core of a large machine, untested there.
@@ -132,9 +139,10 @@ def torch_threads(threads, other_processes: int = 0) -> int:
     """The torch threads a training process runs for ``threads``.
 
     Args:
-        threads: a positive count, used as it is, or ``"auto"``: in a run of its own every core this process
-            may use (its CPU affinity) less ``other_processes``, at least 1 and at most ``AUTO_THREADS_MAX``;
-            in a job of a sweep, 1 (the launchers run as many jobs at once as there are cores).
+        threads: a positive count, used as it is, or ``"auto"``: in a run of its own ``OMP_NUM_THREADS`` when
+            that is set, else every core this process may use (its CPU affinity) less ``other_processes``, at
+            least 1 and at most ``AUTO_THREADS_MAX``; in a job of a sweep, 1 (the launchers run as many jobs
+            at once as there are cores).
         other_processes: processes of this run that need a core of their own (a distributed collector's
             workers).
 
@@ -151,6 +159,9 @@ def torch_threads(threads, other_processes: int = 0) -> int:
         return threads
     if _sweep_job():
         return 1
+    omp = _omp_threads()
+    if omp is not None:
+        return omp
     return max(1, min(AUTO_THREADS_MAX, _cores() - other_processes))
 
 

@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Optional
 
 import pytest
 import torch
@@ -14,6 +15,10 @@ import torch
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.pop("WANDB_API_KEY", None)
+# pytest-xdist runs a test per core: threads=auto (which follows OMP_NUM_THREADS) gives each of its runs, in this
+# process and the CLI runs it starts, one torch thread, so they neither oversubscribe the cores nor depend on
+# the machine's count. Tests of threads=auto itself unset it.
+os.environ["OMP_NUM_THREADS"] = "1"
 
 REPO = Path(__file__).resolve().parent.parent
 # Ray's tests (collectors and Hydra's launcher, both from the ray extra, which the test extra installs).
@@ -45,9 +50,15 @@ def compose_config(overrides: list[str], run_dir: Path | str = "/tmp/ddpg_trl_te
         return compose("config", [*overrides, f"run_dir={run_dir}"])
 
 
-def run_module(module: str, *args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run ``python -m module args`` in ``cwd`` (the test's own directory) and capture its output."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+def run_module(module: str, *args: str, cwd: Path, timeout: float = 300,
+               env: Optional[dict] = None) -> subprocess.CompletedProcess:
+    """Run ``python -m module args`` in ``cwd`` (the test's own directory) and capture its output.
+
+    ``env`` adds variables to the run's environment or, with a value of None, removes them from it.
+    """
+    env = {**os.environ, **(env or {}),
+           "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    env = {key: value for key, value in env.items() if value is not None}
     return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=timeout)
 

@@ -6,15 +6,15 @@ import os
 import pytest
 import torch
 
-from ddpg_trl.config import torch_threads
+from ddpg_trl.config import AUTO_THREADS_MAX
 from ddpg_trl.metrics import read_metrics
 from ddpg_trl.versions import read_versions
 from tests.conftest import TINY, needs_ray, run_module
 
 
-def _train(tmp_path, *args, name="run"):
+def _train(tmp_path, *args, name="run", env=None):
     run_dir = tmp_path / name
-    proc = run_module("ddpg_trl.train", *TINY, *args, f"hydra.run.dir={run_dir}", cwd=tmp_path)
+    proc = run_module("ddpg_trl.train", *TINY, *args, f"hydra.run.dir={run_dir}", cwd=tmp_path, env=env)
     return proc, run_dir
 
 
@@ -69,10 +69,12 @@ def test_logger_backends(tmp_path, logger, produced):
 
 
 def test_dm_control_task_runs_end_to_end(tmp_path):
-    proc, run_dir = _train(tmp_path, "+task=cartpole_swingup", "eval_every=300")
+    # without OMP_NUM_THREADS (which the tests set to 1), as a user's shell usually is
+    proc, run_dir = _train(tmp_path, "+task=cartpole_swingup", "eval_every=300", env={"OMP_NUM_THREADS": None})
     assert proc.returncode == 0, proc.stderr[-3000:]
     # a run alone, at threads=auto: every core (up to AUTO_THREADS_MAX), recorded with the run's versions
-    assert read_versions(run_dir)[0]["versions"]["torch_threads"] == torch_threads("auto")
+    cores = len(os.sched_getaffinity(0))
+    assert read_versions(run_dir)[0]["versions"]["torch_threads"] == min(cores, AUTO_THREADS_MAX)
     evals = [r for r in read_metrics(run_dir) if "eval/return_mean" in r]
     assert [r["frames"] for r in evals] == [0, 300]
     assert all(0 <= r["eval/return_mean"] <= 1000 for r in evals)

@@ -163,11 +163,17 @@ def test_memmap_buffer_stores_transitions_on_disk_in_the_run_directory(tmp_path)
     assert files and sum(f.stat().st_size for f in files) > 0
 
 
-def test_threads_auto_gives_a_run_alone_every_core_and_a_count_stays_as_set():
+def test_threads_auto_gives_a_run_alone_every_core_and_a_count_stays_as_set(monkeypatch):
     """threads=auto (the default) puts every core this process may use to work, up to AUTO_THREADS_MAX, less
-    those a distributed collector's workers take; a count is used as given. (Each job of a sweep gets one:
-    tests/test_cli.py's sweep test.)"""
+    those a distributed collector's workers take, or follows OMP_NUM_THREADS where that is set; a count is used
+    as given. (Each job of a sweep gets one: tests/test_cli.py's sweep test.)"""
     cores = len(os.sched_getaffinity(0))
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    assert torch_threads("auto") == 3 and torch_threads(2) == 2  # a count the user gives still wins
+    for ignored in ("0", "many"):  # values torch ignores too
+        monkeypatch.setenv("OMP_NUM_THREADS", ignored)
+        assert torch_threads("auto") == min(cores, AUTO_THREADS_MAX)
+    monkeypatch.delenv("OMP_NUM_THREADS")
     assert compose_config(["+task=cartpole_swingup"]).threads == "auto"
     assert torch_threads("auto") == min(cores, AUTO_THREADS_MAX)
     assert torch_threads("auto", other_processes=cores) == 1  # never fewer than one
