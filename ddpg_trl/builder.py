@@ -113,6 +113,11 @@ def build_trainer(cfg: DictConfig) -> DDPGTrainer:
     # Adam's second moments and the slowly moving targets drift into subnormal floats, which make CPU
     # updates several times slower as a run goes on; flushing them to zero costs no accuracy that matters.
     torch.set_flush_denormal(True)
+    if cfg.learner.get("compile") or cfg.collector.get("compile_policy"):
+        # torch.compile caches graphs per function, not per trainer, and a warmed-up graph runs without most of
+        # its guards (SkipGuardsAfterWarmup): in a process that built a trainer before (a sweep's job in a
+        # reused worker, a notebook), this one could run the other's graph, with its constants baked in.
+        torch._dynamo.reset()
     seed_everything(cfg.seed)
     run_dir = Path(cfg.run_dir)
 

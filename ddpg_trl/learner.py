@@ -43,7 +43,9 @@ class SkipGuardsAfterWarmup:
 
     What it cannot see is a Python attribute the graph read changing after the warm-up (a float on a module,
     say): the graph would go on with the old value. DDPG's losses and policies keep such values fixed for the
-    whole run; what changes (noise scales, learning rates) lives in tensors or outside the graph.
+    whole run; what changes (noise scales, learning rates) lives in tensors or outside the graph. Nor can it
+    tell this run's graph from another compiled earlier in the process from the same function:
+    :func:`~ddpg_trl.builder.build_trainer` clears torch.compile's caches before it builds a compiled trainer.
 
     Args:
         fn: the compiled function, taking a tensordict first.

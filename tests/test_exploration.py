@@ -38,6 +38,17 @@ def test_ou_noise_is_temporally_correlated_and_resets_at_episode_start(tmp_path)
     assert np.abs(noise[starts]).mean() < 0.3 * np.abs(noise[before_reset]).mean()
 
 
+def test_a_compiled_policy_draws_its_own_noise_after_another_trainer_compiled_in_the_process(tmp_path):
+    # Compiled graphs are cached per function and, warmed up, run with few guards: a second trainer in one process
+    # (a sweep's next job in a reused worker) must not run the first one's graph, whose OU constants differ.
+    first = build(tmp_path / "first", *SMALL, "compile=true")
+    _collected_noise(first)
+    slow = [*SMALL, "exploration.sigma=0.6", "exploration.dt=0.01"]
+    _, compiled = _collected_noise(build(tmp_path / "compiled", *slow, "compile=true"))
+    _, eager = _collected_noise(build(tmp_path / "eager", *slow, "compile=false"))
+    np.testing.assert_allclose(compiled, eager, atol=1e-5)
+
+
 def test_gaussian_noise_is_uncorrelated_with_the_configured_scale(tmp_path):
     trainer = build(tmp_path, *SMALL, "exploration=gaussian", "exploration.std=0.1")
     _, noise = _collected_noise(trainer)

@@ -30,6 +30,8 @@ def test_the_paper_preset_leaves_the_action_bounds_and_beats_a_constant_action(t
     # preset's target-pass, weight-decay and OU choices (docs/paper_preset.md) every seed sat at 75 from its
     # first evaluation on; with them every seed of the benchmark passed 100 by its first, at 10k frames
     # (106-149 over seeds 0-4, benchmarks/README.md#the-paper-preset), 5000 updates after the warm-up.
+    # The benchmark's sweep ran one torch thread per job, as this test does (tests/conftest.py): on two threads
+    # seed 0 took another path and still sat near 0 at 10k frames.
     run_dir = tmp_path / "run"
     proc = run_module("ddpg_trl.train", "+task=cartpole_swingup", "seed=0", "total_frames=10000",
                       "eval_every=10000", "eval_episodes=2", "logger=none", "progress=false",
