@@ -159,9 +159,11 @@ PIXEL_NETS = ["obs=pixels", "env.size=32", "network.channels=[8,8]", "network.st
 @pytest.mark.parametrize("task, overrides", [
     ("pendulum", ["experiment=modern", "network.hidden_sizes=[32,32]", "learner.update_order=sequential"]),
     ("pendulum", ["experiment=modern", "network.hidden_sizes=[32,32]", "learner.update_order=joint"]),
+    # TD3's target policy noise: compiled random ops draw from torch's eager generator
+    ("pendulum", ["experiment=td3", "network.hidden_sizes=[32,32]"]),
     # compile=auto compiles pixel runs too: conv layers with batch norm, from the frame buffer
     ("cartpole_swingup", PIXEL_NETS),
-], ids=["sequential", "joint", "pixels"])
+], ids=["sequential", "joint", "td3", "pixels"])
 def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, task, overrides):
     eager = build(tmp_path / "eager", *overrides, task=task)
     compiled = build(tmp_path / "compiled", *overrides, "learner.compile=true", task=task)
@@ -174,7 +176,10 @@ def test_a_compiled_learner_makes_the_eager_learners_updates(tmp_path, task, ove
     # the numbers stay the eager ones all along, the odd-sized batch's included.
     batches = [batch] * (GUARDED_CALLS + 2) + [batch[: len(batch) // 2], batch, batch]
     for i, b in enumerate(batches):
-        one, other = update(eager.learner, b.clone()), update(compiled.learner, b.clone())
+        torch.manual_seed(i)
+        one = update(eager.learner, b.clone())
+        torch.manual_seed(i)
+        other = update(compiled.learner, b.clone())
         assert one == pytest.approx(other, rel=1e-3, abs=1e-5), f"update {i} (batch of {len(b)})"
     for net in ("actor", "critic"):
         for p, q in zip(getattr(eager.learner, net).parameters(), getattr(compiled.learner, net).parameters()):
@@ -217,7 +222,7 @@ def test_compile_auto_compiles_the_runs_that_learn_long_enough_to_repay_it():
     assert compiled("obs=pixels", "total_frames=300", "compile=true") == (True, True)
     assert compiled("experiment=modern", "total_frames=60000") == (True, True)  # faster compiled at two threads
     assert compiled("experiment=modern", "obs=pixels", "total_frames=60000") == (True, True)  # follows states
-    assert compiled("experiment=td3", "total_frames=60000") == (False, False)  # measured slower compiled
+    assert compiled("experiment=td3", "total_frames=60000") == (True, True)  # faster compiled at two threads
     assert compiled("experiment=modern_plus", "total_frames=60000") == (True, True)  # LayerNorm: faster compiled
 
 

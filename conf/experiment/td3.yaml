@@ -6,7 +6,6 @@
 defaults:
   - override /loss: td3
   - override /exploration: gaussian
-compile: false   # compiled, its training loop ran 7% slower (benchmarks/README.md#compiling-the-update)
 init_random_frames: 10_000
 network:
   hidden_sizes: [400, 300]
