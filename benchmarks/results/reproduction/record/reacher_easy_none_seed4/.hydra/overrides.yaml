@@ -1,0 +1,9 @@
+- experiment=paper
+- total_frames=300000
+- logger=none
+- progress=False
+- threads=1
+- resume=auto
+- seed=4
+- +task=reacher_easy
+- +ablation=none
