@@ -32,6 +32,8 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
     "baseline": ([], "paper's hyperparameters; OU dt 0.01, BN momentum 0.1, eval-mode target pass, L2 on all "
                      "critic weight matrices"),
     "ou_dt_1": (["--ou-dt", "1.0"], "OU time step 1 (correlation time ~7 steps instead of ~670)"),
+    "ou_dt_0.1": (["--ou-dt", "0.1"], "OU time step 0.1 (correlation time ~66 steps, 0.66 s of dm_control's "
+                                      "100 Hz; the same stationary std, 0.37)"),
     "wd_hidden": (["--wd-scope", "hidden"], "L2 on the critic's hidden layers only, not its output layer"),
     "wd_none": (["--wd-scope", "none"], "no L2 on the critic"),
     "wd_unnormed": (["--wd-scope", "unnormed"], "L2 only on the critic's weight matrices not followed by batch "
