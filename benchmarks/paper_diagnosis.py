@@ -65,6 +65,9 @@ VARIANTS: dict[str, tuple[list[str], str]] = {
                                                       "update's critic step (as the preset's DDPGLoss)"),
     "actor_output_bn": (["--actor-output-bn"], "batch norm on the actor's output layer too, before its tanh "
                                                "(\"all layers of mu\" read as including the output)"),
+    "bn_after_relu": (["--bn-after-relu"], "each hidden layer's batch norm after its ReLU, normalising the next "
+                                           "layer's input (\"batch norm on the state input and all layers\" read as "
+                                           "the layers' inputs), not its pre-activations"),
 }
 
 

@@ -77,18 +77,18 @@ def _linear(fan_in: int, fan_out: int, bound: float | None = None) -> nn.Linear:
 
 
 class Actor(nn.Module):
-    """BN(s) -> 400 -> BN -> ReLU -> 300 -> BN -> ReLU -> tanh output, scaled to [low, high]."""
+    """BN(s) -> 400 -> BN -> ReLU -> 300 -> BN -> ReLU -> tanh output, scaled to [low, high] (with
+    ``after_relu``, each hidden BN follows its ReLU instead)."""
 
     def __init__(self, obs_dim, action_dim, low, high, hidden=(400, 300), norm=None, final_init=3e-3,
-                 output_norm=False):
+                 output_norm=False, after_relu=False):
         super().__init__()
         layers: list[nn.Module] = [norm(obs_dim)] if norm else []
         width = obs_dim
         for h in hidden:
             layers.append(_linear(width, h))
-            if norm:
-                layers.append(norm(h))
-            layers.append(nn.ReLU())
+            block = [nn.ReLU(), norm(h)] if after_relu else [norm(h), nn.ReLU()]
+            layers.extend(block if norm else [nn.ReLU()])
             width = h
         layers.append(_linear(width, action_dim, final_init))
         if norm and output_norm:  # "all layers of mu" read as including the output, before the tanh
@@ -104,12 +104,13 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """BN(s) -> 400 -> BN -> ReLU, then concat(a) -> 300 -> ReLU -> 1 (the action joins the second layer)."""
 
-    def __init__(self, obs_dim, action_dim, hidden=(400, 300), norm=None, final_init=3e-3):
+    def __init__(self, obs_dim, action_dim, hidden=(400, 300), norm=None, final_init=3e-3, after_relu=False):
         super().__init__()
-        first = [_linear(obs_dim, hidden[0])]
-        if norm:
-            first = [norm(obs_dim), *first, norm(hidden[0])]
-        self.state = nn.Sequential(*first, nn.ReLU())
+        first: list[nn.Module] = [_linear(obs_dim, hidden[0]), nn.ReLU()]
+        if norm:  # the hidden layer's batch norm before its ReLU, or after it (on the joint layer's input)
+            first.insert(2 if after_relu else 1, norm(hidden[0]))
+            first.insert(0, norm(obs_dim))
+        self.state = nn.Sequential(*first)
         self.joint = nn.Sequential(_linear(hidden[0] + action_dim, hidden[1]), nn.ReLU(),
                                    _linear(hidden[1], 1, final_init))
 
@@ -183,8 +184,9 @@ class DDPG:
 
         norm = None if args.no_bn else norm
         self.actor = Actor(env.obs_dim, env.action_dim, env.low, env.high, norm=norm, final_init=args.final_init,
-                           output_norm=args.actor_output_bn)
-        self.critic = Critic(env.obs_dim, env.action_dim, norm=norm, final_init=args.final_init)
+                           output_norm=args.actor_output_bn, after_relu=args.bn_after_relu)
+        self.critic = Critic(env.obs_dim, env.action_dim, norm=norm, final_init=args.final_init,
+                             after_relu=args.bn_after_relu)
         self.actor_target, self.critic_target = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for net in (self.actor_target, self.critic_target):
             net.requires_grad_(False)
@@ -402,6 +404,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-bn", action="store_true", help="no batch normalization (the paper's ablation)")
     p.add_argument("--actor-output-bn", action="store_true",
                    help="batch norm on the actor's output layer too, before its tanh")
+    p.add_argument("--bn-after-relu", action="store_true",
+                   help="each hidden layer's batch norm after its ReLU (on the next layer's input), not before")
     # where the paper is silent; defaults are what the preset did when the issue was filed
     p.add_argument("--ou-dt", type=float, default=0.01, help="OU time step (TorchRL's default 0.01)")
     p.add_argument("--bn-momentum", type=float, default=0.1, help="running-statistics momentum (PyTorch's 0.1)")
