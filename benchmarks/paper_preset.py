@@ -51,7 +51,9 @@ PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]
                     # the actor's running statistics averaged over ~200 minibatches, not ~20 (less noise in acting)
                     "preset_bn_momentum_0.01": ["network.bn_momentum=0.01"],
                     # four times the uniform-random warm-up: more of the replay covers the whole action range
-                    "preset_warmup_20k": ["init_random_frames=20000"]}
+                    "preset_warmup_20k": ["init_random_frames=20000"],
+                    # each hidden layer's batch norm after its ReLU, on the next layer's input
+                    "preset_bn_after_relu": ["network.bn_after_relu=true"]}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 

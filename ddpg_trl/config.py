@@ -287,6 +287,8 @@ def validate(cfg) -> None:
         checks.append((False, "network.batch_norm and network.layer_norm are exclusive: set one of them to false"))
     if OmegaConf.select(cfg, "network.actor_output_norm") and not OmegaConf.select(cfg, "network.batch_norm"):
         checks.append((False, "network.actor_output_norm=true needs network.batch_norm=true"))
+    if OmegaConf.select(cfg, "network.bn_after_relu") and not OmegaConf.select(cfg, "network.batch_norm"):
+        checks.append((False, "network.bn_after_relu=true needs network.batch_norm=true"))
     tau = OmegaConf.select(cfg, "target_update.tau")
     if tau is not None:
         checks.append((0 < tau <= 1, f"target_update.tau must lie in (0, 1], got {tau}"))

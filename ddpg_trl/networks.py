@@ -46,11 +46,21 @@ def _hidden_norm(hidden_sizes: Sequence[int], batch_norm: bool, layer_norm: bool
 
 
 def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch_norm: bool,
-         final_init: float, layer_norm: bool = False, bn_momentum: float = 0.1) -> nn.Sequential:
-    """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU."""
+         final_init: float, layer_norm: bool = False, bn_momentum: float = 0.1,
+         bn_after_relu: bool = False) -> nn.Sequential:
+    """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU (with
+    ``bn_after_relu``, each hidden BN follows its ReLU instead)."""
+    hidden_norm = _hidden_norm(hidden_sizes, batch_norm and not bn_after_relu, layer_norm, bn_momentum)
     body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
-               activation_class=nn.ReLU, **_hidden_norm(hidden_sizes, batch_norm, layer_norm, bn_momentum))
+               activation_class=nn.ReLU, **hidden_norm)
     _init_final(body[-1], final_init)
+    if batch_norm and bn_after_relu:  # TorchRL's MLP puts its norm before the activation: add ours after it
+        layers, sizes = [], iter(hidden_sizes)
+        for layer in body:
+            layers.append(layer)
+            if isinstance(layer, nn.ReLU):
+                layers.append(BatchNorm(next(sizes), momentum=bn_momentum))
+        body = nn.Sequential(*layers)
     return nn.Sequential(BatchNorm(in_features, momentum=bn_momentum), body) if batch_norm else nn.Sequential(body)
 
 
@@ -69,6 +79,7 @@ def make_actor(
     layer_norm: bool = False,
     bn_momentum: float = 0.1,
     output_norm: bool = False,
+    bn_after_relu: bool = False,
 ) -> TensorDictSequential:
     """Deterministic policy mu(s): reads ``"observation"``, writes ``"action"`` within the action bounds.
 
@@ -85,6 +96,9 @@ def make_actor(
         output_norm: batch norm on the output layer too, before the tanh ("all layers of mu" read as
             including the output; needs ``batch_norm``). The output layer's init then only sets where the
             first batches' statistics start. Default ``False``.
+        bn_after_relu: each hidden layer's batch norm after its ReLU, normalising the next layer's input,
+            instead of before it ("batch normalization on the state input and all layers" read as the layers'
+            inputs). Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -97,7 +111,7 @@ def make_actor(
     if output_norm and not batch_norm:
         raise ValueError("network.actor_output_norm needs network.batch_norm=true")
     net = _mlp(observation_spec.shape[-1], hidden_sizes, action_spec.shape[-1], batch_norm, final_init,
-               layer_norm, bn_momentum)
+               layer_norm, bn_momentum, bn_after_relu)
     if output_norm:
         net.append(BatchNorm(action_spec.shape[-1], momentum=bn_momentum))
     return TensorDictSequential(
@@ -120,11 +134,12 @@ class CriticNet(nn.Module):
         layer_norm: LayerNorm after every hidden Linear, the joint layers included (exclusive with
             ``batch_norm``).
         bn_momentum: batch norm's running-statistics momentum.
+        bn_after_relu: the state layers' batch norm after their ReLU, normalising what the action joins.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
                  batch_norm: bool = True, final_init: float = 3e-3, action_layer: int = 1,
-                 layer_norm: bool = False, bn_momentum: float = 0.1) -> None:
+                 layer_norm: bool = False, bn_momentum: float = 0.1, bn_after_relu: bool = False) -> None:
         super().__init__()
         if not 0 <= action_layer < len(hidden_sizes):
             raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
@@ -133,10 +148,11 @@ class CriticNet(nn.Module):
         layers: list[nn.Module] = [BatchNorm(obs_dim, momentum=bn_momentum)] if batch_norm else []
         width = obs_dim
         for i, size in enumerate(state_sizes):
-            layers.append(nn.Linear(width, size))
+            block = [nn.Linear(width, size), nn.ReLU()]
             if state_norm:
-                layers.append(state_norm["norm_class"](**state_norm["norm_kwargs"][i]))
-            layers.append(nn.ReLU())
+                block.insert(2 if bn_after_relu and batch_norm else 1,
+                             state_norm["norm_class"](**state_norm["norm_kwargs"][i]))
+            layers.extend(block)
             width = size
         self.state_layers = nn.Sequential(*layers)
         # The paper's batch norm stops where the action joins; LayerNorm, being per sample, goes on.
@@ -158,6 +174,7 @@ def make_critic(
     action_layer: int = 1,
     layer_norm: bool = False,
     bn_momentum: float = 0.1,
+    bn_after_relu: bool = False,
 ) -> ValueOperator:
     """Action-value critic: reads ``"observation"`` and ``"action"``, writes ``"state_action_value"``.
 
@@ -172,6 +189,7 @@ def make_critic(
         layer_norm: LayerNorm after every hidden Linear, before and after the action joins (exclusive
             with ``batch_norm``). Default ``False``.
         bn_momentum: batch norm's running-statistics momentum. Default ``0.1`` (PyTorch's).
+        bn_after_relu: the state layers' batch norm after their ReLU instead of before it. Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -182,7 +200,7 @@ def make_critic(
         torch.Size([1])
     """
     net = CriticNet(observation_spec.shape[-1], action_spec.shape[-1], hidden_sizes, batch_norm, final_init,
-                    action_layer, layer_norm, bn_momentum)
+                    action_layer, layer_norm, bn_momentum, bn_after_relu)
     return ValueOperator(net, in_keys=["observation", "action"])
 
 

@@ -162,3 +162,37 @@ def test_actor_output_norm_normalises_the_output_layer_before_the_tanh(cartpole_
     assert plain.train()(td.clone())["action_preactivation"].abs().max() < 0.1
     with pytest.raises(ValueError, match="needs network.batch_norm"):
         make_actor(**_specs(cartpole_env), batch_norm=False, output_norm=True)
+
+
+def _inputs_of_linears(net, td):
+    """What each Linear of ``net`` receives on one train-mode pass of ``td``."""
+    seen = []
+    hooks = [m.register_forward_pre_hook(lambda _, args: seen.append(args[0].detach()))
+             for m in net.modules() if isinstance(m, nn.Linear)]
+    net.train()(td.clone())
+    for h in hooks:
+        h.remove()
+    return seen
+
+
+def test_bn_after_relu_normalises_the_next_layers_input(tmp_path, cartpole_env):
+    from tests.conftest import build
+
+    trainer = build(tmp_path, "network.bn_after_relu=true")
+    td = cartpole_env.rollout(64, break_when_any_done=False)
+    for make, after in ((make_actor, trainer.learner.actor), (make_critic, trainer.learner.critic)):
+        before = make(**_specs(cartpole_env))
+        assert sum(p.numel() for p in before.parameters()) == sum(p.numel() for p in after.parameters())
+        # The critic's joint layer also takes the action, its last column: only the features before it count.
+        features = (lambda x: x[..., :-1]) if make is make_critic else (lambda x: x)
+        # Before the ReLU (the default), every layer past the first is fed ReLU outputs, none negative.
+        assert all((features(x) >= 0).all() for x in _inputs_of_linears(before, td)[1:])
+        # After it, the hidden features reaching the next layer (in the critic: what the action joins) have
+        # each batch's mean 0 and std 1 per unit.
+        normed = slice(1, 2) if make is make_critic else slice(1, None)  # the critic's BN ends at the action
+        for x in _inputs_of_linears(after, td)[normed]:
+            hidden = features(x)
+            assert (hidden < 0).any()
+            assert hidden.mean(0).abs().max() < 1e-4
+            spread = hidden.std(0)  # units that rarely open have a variance near batch norm's epsilon: below 1
+            assert (spread < 1.02).all() and spread.median() > 0.99

@@ -6,6 +6,7 @@ critic_action_layer: 1    # state-only hidden layers before the action joins the
 layer_norm: false         # LayerNorm after every hidden Linear of both networks (needs batch_norm=false)
 bn_momentum: 0.1          # weight of each batch in BN's running statistics, which acting uses (paper: not given)
 actor_output_norm: false  # BN on the actor's output layer too, before the tanh (needs batch_norm)
+bn_after_relu: false      # each hidden BN after its ReLU (on the next layer's input), not before (paper: not given)
 actor:
   _target_: ddpg_trl.networks.make_actor
   _partial_: true
@@ -15,6 +16,7 @@ actor:
   layer_norm: ${..layer_norm}
   bn_momentum: ${..bn_momentum}
   output_norm: ${..actor_output_norm}
+  bn_after_relu: ${..bn_after_relu}
 critic:
   _target_: ddpg_trl.networks.make_critic
   _partial_: true
@@ -24,3 +26,4 @@ critic:
   action_layer: ${..critic_action_layer}
   layer_norm: ${..layer_norm}
   bn_momentum: ${..bn_momentum}
+  bn_after_relu: ${..bn_after_relu}
