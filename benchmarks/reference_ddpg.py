@@ -87,8 +87,10 @@ class Actor(nn.Module):
         width = obs_dim
         for h in hidden:
             layers.append(_linear(width, h))
-            block = [nn.ReLU(), norm(h)] if after_relu else [norm(h), nn.ReLU()]
-            layers.extend(block if norm else [nn.ReLU()])
+            if norm:
+                layers.extend([nn.ReLU(), norm(h)] if after_relu else [norm(h), nn.ReLU()])
+            else:
+                layers.append(nn.ReLU())
             width = h
         layers.append(_linear(width, action_dim, final_init))
         if norm and output_norm:  # "all layers of mu" read as including the output, before the tanh

@@ -83,6 +83,29 @@ def test_preset_update_equals_the_reference_update(agents):
     assert moved.abs().max() > 1e-5
 
 
+@pytest.mark.parametrize("override, flag", [("network.batch_norm=false", "--no-bn"),
+                                            ("network.bn_after_relu=true", "--bn-after-relu")])
+def test_the_reference_builds_the_presets_networks_for_each_batch_norm_setting(tmp_path, override, flag):
+    """The reference's flags for the paper's ablation and for batch norm after the ReLU build the networks the
+    preset builds with the matching key: with the preset's weights, both compute the same actions and values."""
+    reference = load_benchmark("reference_ddpg")
+    trainer = build(tmp_path, override)
+    args = reference.parser().parse_args(["--out", "unused", *load_benchmark("paper_preset").REFERENCE_FLAGS, flag])
+    agent = reference.DDPG(reference.Env("cartpole_swingup", seed=0), args)
+    _copy_into(trainer.learner.actor, agent.actor)
+    _copy_into(trainer.learner.critic, agent.critic)
+    batch = fill(trainer, 500)
+    for net in (trainer.learner.actor, trainer.learner.critic, agent.actor, agent.critic):
+        net.train()  # batch statistics: what the updates use
+    with torch.no_grad():
+        ours_mu, theirs_mu = trainer.learner.actor(batch.clone())["action"], agent.actor(batch["observation"])
+        ours_q = trainer.learner.critic(batch.clone())["state_action_value"].squeeze(-1)
+        theirs_q = agent.critic(batch["observation"], batch["action"])
+    assert torch.allclose(ours_mu, theirs_mu, atol=1e-6)
+    assert torch.allclose(ours_q, theirs_q, atol=1e-6)
+    assert ours_q.std() > 0  # the values depend on the inputs: not two untouched constant outputs
+
+
 def test_the_benchmark_keeps_a_committed_seed_unless_its_local_run_went_further(tmp_path):
     """A seed run on another machine leaves only its committed summary; ``paper_preset.py`` (and
     ``plugins.py``) keep it in the results unless this machine's run of that seed has got further."""
