@@ -110,8 +110,8 @@ class Critic(nn.Module):
         super().__init__()
         first: list[nn.Module] = [_linear(obs_dim, hidden[0]), nn.ReLU()]
         if norm:  # the hidden layer's batch norm before its ReLU, or after it (on the joint layer's input)
-            first.insert(2 if after_relu else 1, norm(hidden[0]))
-            first.insert(0, norm(obs_dim))
+            hidden_norm = [nn.ReLU(), norm(hidden[0])] if after_relu else [norm(hidden[0]), nn.ReLU()]
+            first = [norm(obs_dim), first[0], *hidden_norm]
         self.state = nn.Sequential(*first)
         self.joint = nn.Sequential(_linear(hidden[0] + action_dim, hidden[1]), nn.ReLU(),
                                    _linear(hidden[1], 1, final_init))

@@ -50,16 +50,17 @@ def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch
          bn_after_relu: bool = False) -> nn.Sequential:
     """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU (with
     ``bn_after_relu``, each hidden BN follows its ReLU instead)."""
-    hidden_norm = _hidden_norm(hidden_sizes, batch_norm and not bn_after_relu, layer_norm, bn_momentum)
+    hidden_norm = _hidden_norm(hidden_sizes, batch_norm, layer_norm, bn_momentum)  # refuses both at once
+    after_relu = batch_norm and bn_after_relu  # TorchRL's MLP puts its norm before the activation
     body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
-               activation_class=nn.ReLU, **hidden_norm)
+               activation_class=nn.ReLU, **({} if after_relu else hidden_norm))
     _init_final(body[-1], final_init)
-    if batch_norm and bn_after_relu:  # TorchRL's MLP puts its norm before the activation: add ours after it
-        layers, sizes = [], iter(hidden_sizes)
+    if after_relu:  # the same norms, each after its ReLU
+        layers, norm_kwargs = [], iter(hidden_norm["norm_kwargs"])
         for layer in body:
             layers.append(layer)
             if isinstance(layer, nn.ReLU):
-                layers.append(BatchNorm(next(sizes), momentum=bn_momentum))
+                layers.append(hidden_norm["norm_class"](**next(norm_kwargs)))
         body = nn.Sequential(*layers)
     return nn.Sequential(BatchNorm(in_features, momentum=bn_momentum), body) if batch_norm else nn.Sequential(body)
 
