@@ -33,6 +33,11 @@ class BatchNorm(nn.BatchNorm1d):
         return super().forward(x.reshape(-1, x.shape[-1])).reshape(*lead, x.shape[-1])
 
 
+def _check_bn_after_relu(batch_norm: bool, bn_after_relu: bool) -> None:
+    if bn_after_relu and not batch_norm:  # moving a batch norm that is not there would do nothing
+        raise ValueError("network.bn_after_relu needs network.batch_norm=true")
+
+
 def _hidden_norm(hidden_sizes: Sequence[int], batch_norm: bool, layer_norm: bool, bn_momentum: float = 0.1) -> dict:
     """TorchRL ``MLP`` keyword arguments putting BN or LayerNorm after each hidden Linear (or neither)."""
     if batch_norm and layer_norm:
@@ -50,12 +55,13 @@ def _mlp(in_features: int, hidden_sizes: Sequence[int], out_features: int, batch
          bn_after_relu: bool = False) -> nn.Sequential:
     """Input BN (optional), then TorchRL's MLP with BN or LayerNorm after each hidden Linear, ReLU (with
     ``bn_after_relu``, each hidden BN follows its ReLU instead)."""
+    _check_bn_after_relu(batch_norm, bn_after_relu)
     hidden_norm = _hidden_norm(hidden_sizes, batch_norm, layer_norm, bn_momentum)  # refuses both at once
-    after_relu = batch_norm and bn_after_relu  # TorchRL's MLP puts its norm before the activation
+    # TorchRL's MLP puts its norm before the activation: with bn_after_relu it is built without, then given them.
     body = MLP(in_features=in_features, out_features=out_features, num_cells=list(hidden_sizes),
-               activation_class=nn.ReLU, **({} if after_relu else hidden_norm))
+               activation_class=nn.ReLU, **({} if bn_after_relu else hidden_norm))
     _init_final(body[-1], final_init)
-    if after_relu:  # the same norms, each after its ReLU
+    if bn_after_relu:  # the same norms, each after its ReLU
         layers, norm_kwargs = [], iter(hidden_norm["norm_kwargs"])
         for layer in body:
             layers.append(layer)
@@ -99,7 +105,7 @@ def make_actor(
             first batches' statistics start. Default ``False``.
         bn_after_relu: each hidden layer's batch norm after its ReLU, normalising the next layer's input,
             instead of before it ("batch normalization on the state input and all layers" read as the layers'
-            inputs). Default ``False``.
+            inputs; needs ``batch_norm``). Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env
@@ -135,7 +141,8 @@ class CriticNet(nn.Module):
         layer_norm: LayerNorm after every hidden Linear, the joint layers included (exclusive with
             ``batch_norm``).
         bn_momentum: batch norm's running-statistics momentum.
-        bn_after_relu: the state layers' batch norm after their ReLU, normalising what the action joins.
+        bn_after_relu: the state layers' batch norm after their ReLU, normalising what the action joins
+            (needs ``batch_norm``).
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (400, 300),
@@ -144,6 +151,7 @@ class CriticNet(nn.Module):
         super().__init__()
         if not 0 <= action_layer < len(hidden_sizes):
             raise ValueError(f"action_layer must be in [0, {len(hidden_sizes) - 1}], got {action_layer}")
+        _check_bn_after_relu(batch_norm, bn_after_relu)
         state_sizes, joint_sizes = hidden_sizes[:action_layer], hidden_sizes[action_layer:]
         state_norm = _hidden_norm(state_sizes, batch_norm, layer_norm, bn_momentum)  # refuses both at once
         layers: list[nn.Module] = [BatchNorm(obs_dim, momentum=bn_momentum)] if batch_norm else []
@@ -151,7 +159,7 @@ class CriticNet(nn.Module):
         for i, size in enumerate(state_sizes):
             block = [nn.Linear(width, size), nn.ReLU()]
             if state_norm:
-                block.insert(2 if bn_after_relu and batch_norm else 1,
+                block.insert(2 if bn_after_relu else 1,
                              state_norm["norm_class"](**state_norm["norm_kwargs"][i]))
             layers.extend(block)
             width = size
@@ -190,7 +198,8 @@ def make_critic(
         layer_norm: LayerNorm after every hidden Linear, before and after the action joins (exclusive
             with ``batch_norm``). Default ``False``.
         bn_momentum: batch norm's running-statistics momentum. Default ``0.1`` (PyTorch's).
-        bn_after_relu: the state layers' batch norm after their ReLU instead of before it. Default ``False``.
+        bn_after_relu: the state layers' batch norm after their ReLU instead of before it (needs
+            ``batch_norm``). Default ``False``.
 
     Example:
         >>> from ddpg_trl.envs import make_dmcontrol_env

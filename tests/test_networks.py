@@ -196,3 +196,7 @@ def test_bn_after_relu_normalises_the_next_layers_input(tmp_path, cartpole_env):
             assert hidden.mean(0).abs().max() < 1e-4
             spread = hidden.std(0)  # units that rarely open have a variance near batch norm's epsilon: below 1
             assert (spread < 1.02).all() and spread.median() > 0.99
+    # Without batch norm there is nothing to move: both factories refuse instead of building a plain network.
+    for make in (make_actor, make_critic):
+        with pytest.raises(ValueError, match="bn_after_relu needs network.batch_norm"):
+            make(**_specs(cartpole_env), batch_norm=False, bn_after_relu=True)
