@@ -53,7 +53,9 @@ PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]
                     # four times the uniform-random warm-up: more of the replay covers the whole action range
                     "preset_warmup_20k": ["init_random_frames=20000"],
                     # each hidden layer's batch norm after its ReLU, on the next layer's input
-                    "preset_bn_after_relu": ["network.bn_after_relu=true"]}
+                    "preset_bn_after_relu": ["network.bn_after_relu=true"],
+                    # the preset as shipped again, to the 500k frames of a default run: another draw of its seeds
+                    "preset_500k": []}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
 
