@@ -54,7 +54,7 @@ PRESET_OVERRIDES = {"preset": [], "preset_joint": ["learner.update_order=joint"]
                     "preset_warmup_20k": ["init_random_frames=20000"],
                     # each hidden layer's batch norm after its ReLU, on the next layer's input
                     "preset_bn_after_relu": ["network.bn_after_relu=true"],
-                    # the preset as shipped again, to the 500k frames of a default run: another draw of its seeds
+                    # the preset as shipped, trained on to the 500k frames of a default run
                     "preset_500k": []}
 IMPLS = [*PRESET_OVERRIDES, "reference"]
 
