@@ -10,7 +10,7 @@ by side, pools them into one baseline of ten runs, and compares every variant of
 - ``final``: the eval return at ``--frames`` (one evaluation: it swings by hundreds from one to the next);
 - ``curve_mean``: the mean eval return over the evaluations from 10k frames to ``--frames``.
 
-Each comparison gives both medians and the exact two-sided Mann-Whitney p (``ddpg_trl.report.rank_test_p``).
+Each comparison gives both medians and the exact two-sided Mann-Whitney p (``_common.mann_whitney_p``).
 
     python benchmarks/diagnosis_spread.py [--task cartpole_swingup] [--frames 100000]
         [--preset results/paper_preset.json] [--diagnosis results/paper_diagnosis.json]
@@ -27,11 +27,10 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, write_result  # noqa: E402
-
-from ddpg_trl.report import rank_test_p  # noqa: E402
+from _common import RESULTS, mann_whitney_p, write_result  # noqa: E402
 
 SEEDS = range(5)
+FIGURES = ("final", "curve_mean")
 BASELINE_DRAWS = {"earlier_release": "reference_100k_earlier", "current_release": "reference"}
 
 
@@ -46,27 +45,22 @@ def run_figures(curve: list[list[float]], frames: int) -> dict[str, float]:
 
 def summary(runs: list[dict[str, float]]) -> dict:
     """The runs' figures and their medians."""
-    out = {}
-    for key in ("final", "curve_mean"):
-        values = [r[key] for r in runs]
-        out[key] = {"runs": values, "median": round(statistics.median(values), 1)}
-    return out
+    return {key: {"runs": (values := [r[key] for r in runs]), "median": round(statistics.median(values), 1)}
+            for key in FIGURES}
 
 
 def compare(variant: dict, baseline: dict) -> dict[str, float]:
     """Exact two-sided rank-test p of each figure, a variant's runs against the baseline's."""
-    return {key: round(rank_test_p(variant[key]["runs"], baseline[key]["runs"]), 3)
-            for key in ("final", "curve_mean")}
+    return {key: round(mann_whitney_p(variant[key]["runs"], baseline[key]["runs"]), 3) for key in FIGURES}
 
 
 def spread(preset: dict, diagnosis: dict, task: str, frames: int) -> dict:
     """The two draws of the baseline, their pool, and every complete variant against the pool."""
     impls = preset["tasks"][task]["impls"]
-    draws = {name: summary([run_figures(impls[impl]["seeds"][f"seed{s}"]["curve"], frames) for s in SEEDS])
-             for name, impl in BASELINE_DRAWS.items()}
-    pooled = {key: {"runs": [v for d in draws.values() for v in d[key]["runs"]]} for key in ("final", "curve_mean")}
-    for key in pooled:
-        pooled[key]["median"] = round(statistics.median(pooled[key]["runs"]), 1)
+    draw_runs = {name: [run_figures(impls[impl]["seeds"][f"seed{s}"]["curve"], frames) for s in SEEDS]
+                 for name, impl in BASELINE_DRAWS.items()}
+    draws = {name: summary(runs) for name, runs in draw_runs.items()}
+    pooled = summary([run for runs in draw_runs.values() for run in runs])
     variants = {}
     for name, entry in diagnosis["runs"].items():
         results = entry.get("results", {})
